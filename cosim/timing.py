@@ -1,0 +1,68 @@
+"""Timing models: the sequence of communication points (sampling instants) of a run.
+
+Every model is seeded and reproducible: the same seed gives the same instants on every
+machine (numpy's PCG64 generator).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class TimingError(ValueError):
+    """A timing model is given values it cannot use."""
+
+
+def _positive(name: str, value: float) -> float:
+    x = float(value)
+    if not math.isfinite(x) or x <= 0.0:
+        raise TimingError(f"{name} = {value!r}: expected a finite interval > 0 s")
+    return x
+
+
+@dataclass(frozen=True)
+class FixedTiming:
+    """Every interval equals ``step`` (s)."""
+
+    step: float
+
+    def __post_init__(self) -> None:
+        _positive("timing.step", self.step)
+
+    def points(self, duration: float) -> np.ndarray:
+        """Communication points 0 = t_0 < ... < t_N = duration (the last one clipped)."""
+        duration = _positive("duration", duration)
+        n = math.ceil(duration / self.step - 1e-9)
+        t = np.arange(n + 1, dtype=float) * self.step
+        t[-1] = duration
+        return t
+
+
+@dataclass(frozen=True)
+class UniformTiming:
+    """Intervals drawn independently, uniform in [``min``, ``max``] (s), from ``seed``."""
+
+    min: float
+    max: float
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _positive("timing.min", self.min)
+        _positive("timing.max", self.max)
+        if self.max < self.min:
+            raise TimingError(f"timing.max = {self.max!r} s: expected >= timing.min = {self.min!r} s")
+
+    def points(self, duration: float) -> np.ndarray:
+        duration = _positive("duration", duration)
+        rng = np.random.default_rng(self.seed)
+        n_guess = int(duration / self.min) + 2
+        h = rng.uniform(self.min, self.max, size=n_guess) if self.max > self.min \
+            else np.full(n_guess, self.min)
+        t = np.concatenate(([0.0], np.cumsum(h)))
+        n = int(np.searchsorted(t, duration, side="left"))
+        t = t[: n + 1].copy()
+        t[-1] = duration
+        return t
