@@ -5,14 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from emc_fmu import DCMotor, EMCController, EMCParams, constants as c
 from emc_fmu.errors import ModelError
 
+from .fmu import FMUError
 from .plain import closed_loop
 from .reference import PAPER_PROFILE
+from .scenario import ScenarioError, bundled, load
 from .timing import TimingError, UniformTiming
 
 
@@ -38,6 +41,44 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fmt(x) -> str:
+    return "-" if x is None else (f"{x:.4f}" if isinstance(x, float) else str(x))
+
+
+def _run(args: argparse.Namespace) -> int:
+    from .master import run_scenario
+
+    scenario = load(args.scenario, args.set or [])
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    result = run_scenario(scenario, out, fmu_dir=args.fmu_dir, plots=False if args.no_plots else None,
+                          max_wall_time=args.max_wall_time)
+    m = result.metrics
+    if result.rebuilt:
+        print(f"built the FMUs ({', '.join(result.rebuilt)}): they were missing or stale")
+    print(f"{scenario.name}: {scenario.description}")
+    print(f"  {m.get('n_steps', 0)} steps, t = {_fmt(m.get('t_start'))} .. {_fmt(m.get('t_end'))} s,"
+          f" intervals {_fmt(m.get('min_interval_s'))} .. {_fmt(m.get('max_interval_s'))} s,"
+          f" {m.get('n_lost', 0)} packets lost")
+    print(f"  RMSE tracking {_fmt(m.get('rmse_tracking'))} rad/s   RMSE e_m {_fmt(m.get('rmse_model_error'))}"
+          f" (max {_fmt(m.get('max_abs_model_error'))}) rad/s   RMS u_trk {_fmt(m.get('rms_u_trk'))} V")
+    print(f"  wall time {m['wall_time_s']:.2f} s   results in {out}/")
+    if result.status != "ok":
+        print(f"emc-cosim: run {result.status} at t = {_fmt(m.get('stopped_at_s'))} s: {result.error}\n"
+              f"  the results up to there are in {out}/results.csv", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    for name, path in bundled().items():
+        try:
+            description = load(path).description
+        except ScenarioError as exc:
+            description = f"(invalid: {exc})"
+        print(f"{name:24s} {description}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="emc-cosim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -48,6 +89,19 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=1)
     demo.add_argument("--discretization", choices=("euler", "exact"), default="euler")
     demo.set_defaults(func=_demo)
+
+    run = sub.add_parser("run", help="run a scenario (a bundled name or a TOML file)")
+    run.add_argument("scenario", help="bundled scenario name (see 'emc-cosim list') or a .toml path")
+    run.add_argument("--out", help="output folder (default runs/<scenario name>)")
+    run.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override a scenario value by its dotted path, e.g. timing.max=0.15")
+    run.add_argument("--no-plots", action="store_true", help="do not draw the PNG figures")
+    run.add_argument("--fmu-dir", type=Path, help="where the bundled FMUs are (built if stale)")
+    run.add_argument("--max-wall-time", type=float, help="stop the run after this many seconds")
+    run.set_defaults(func=_run)
+
+    lst = sub.add_parser("list", help="the bundled scenarios")
+    lst.set_defaults(func=_list)
     return parser
 
 
@@ -55,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ModelError, TimingError) as exc:
+    except (ModelError, TimingError, ScenarioError, FMUError) as exc:
         print(f"emc-cosim: error: {exc}", file=sys.stderr)
         return 2
 

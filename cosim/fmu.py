@@ -158,6 +158,7 @@ class Slave:
         self._slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
                                 modelIdentifier=fmu.model_identifier, instanceName=instance_name)
         self._instantiated = False
+        self.fatal = False      # after fmi2Fatal the instance must not be called again
         self._check("fmi2Instantiate", lambda: self._slave.instantiate(
             callbacks=self._callbacks, loggingOn=logging_on))
         self._instantiated = True
@@ -188,6 +189,8 @@ class Slave:
             return fn()
         except FMICallException as exc:
             new = list(self.log)[n_before:] if len(self.log) >= n_before else list(self.log)
+            if exc.status >= 4:
+                self.fatal = True
             raise FMUError(self.name, call, time, exc.status, [r.message for r in new]) from None
         except Exception as exc:  # fmpy raises plain Exception for some failures
             text = str(exc)
@@ -224,9 +227,12 @@ class Slave:
         self._check("fmi2Terminate", self._slave.terminate, time=self.time)
 
     def free(self) -> None:
+        """Free the instance. After fmi2Fatal it is abandoned instead: the standard forbids any
+        further call, and pythonfmu's wrapper can crash the host on one."""
         if self._instantiated:
             self._instantiated = False
-            self._check("fmi2FreeInstance", self._slave.freeInstance)
+            if not self.fatal:
+                self._check("fmi2FreeInstance", self._slave.freeInstance)
 
     # -------------------------------------------------------------- values
     def get_real(self, vrs: list[int]) -> list[float]:

@@ -66,3 +66,54 @@ class UniformTiming:
         t = t[: n + 1].copy()
         t[-1] = duration
         return t
+
+
+@dataclass(frozen=True)
+class ReplayTiming:
+    """The communication points are exactly the sample times of a recorded timestamp file:
+    a CSV (or whitespace) table, one sample time (s) per row in column ``column``; a first row
+    that is not a number is taken as a header. Times must be finite and strictly increasing."""
+
+    file: str
+    column: int = 0
+
+    def load(self) -> np.ndarray:
+        path = self.file
+        try:
+            with open(path) as f:
+                lines = [ln.strip() for ln in f if ln.strip() and not ln.lstrip().startswith("#")]
+        except OSError as exc:
+            raise TimingError(f"timing.file = {path!r}: cannot be read ({exc.strerror})") from None
+        values = []
+        for n, line in enumerate(lines, start=1):
+            cells = [c.strip() for c in line.replace(",", " ").split()]
+            try:
+                values.append(float(cells[self.column]))
+            except (IndexError, ValueError):
+                if n == 1 and not values:
+                    continue                            # a header
+                raise TimingError(f"timing.file = {path!r}: row {n}: expected a time in column"
+                                  f" {self.column}, got {line!r}") from None
+        t = np.array(values, dtype=float)
+        if len(t) < 2:
+            raise TimingError(f"timing.file = {path!r}: expected at least two sample times,"
+                              f" got {len(t)}")
+        if not np.all(np.isfinite(t)):
+            raise TimingError(f"timing.file = {path!r}: row {int(np.argmin(np.isfinite(t))) + 1}"
+                              " is not a finite time")
+        bad = np.nonzero(np.diff(t) <= 0)[0]
+        if len(bad):
+            i = int(bad[0])
+            raise TimingError(f"timing.file = {path!r}: times must increase strictly; {t[i + 1]!r}"
+                              f" follows {t[i]!r}")
+        return t
+
+    def points(self, duration: float) -> np.ndarray:
+        """The file's times from the first one up to first + duration (none added)."""
+        duration = _positive("duration", duration)
+        t = self.load()
+        end = t[0] + duration
+        t = t[t <= end + 1e-12 * max(1.0, abs(end))]
+        if len(t) < 2:
+            raise TimingError(f"timing.file = {self.file!r}: no interval within duration {duration} s")
+        return t

@@ -12,3 +12,17 @@ def fmus_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmus")
     build(out)
     return out
+
+
+@pytest.fixture(scope="session")
+def faulty_fmu(tmp_path_factory):
+    """tests/fmus/FaultyPlant.py built with pythonfmu (in a subprocess, as it edits sys.path)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path_factory.mktemp("faulty")
+    script = Path(__file__).parent / "fmus" / "FaultyPlant.py"
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(out)],
+                   check=True, capture_output=True)
+    return out / "FaultyPlant.fmu"

@@ -1,0 +1,47 @@
+"""A first-order plant FMU for fault-injection tests: from ``fail_at`` (s) on, doStep fails
+the way ``mode`` says: 1 = fmi2Discard with an error log line, 2 = a Python exception
+(pythonfmu: fmi2Fatal), 3 = NaN output, 4 = a slow step (``delay`` seconds of sleep)."""
+
+import math
+import time
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+
+class FaultyPlant(Fmi2Slave):
+    author = "EMC co-simulation tests"
+    description = "first-order plant that fails on purpose"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.V = 0.0
+        self.omega_meas = 0.0
+        self.fail_at = 1e9
+        self.mode = 1
+        self.delay = 0.0
+        self.register_variable(Real("V", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous))
+        self.register_variable(Real("omega_meas", causality=Fmi2Causality.output,
+                                    variability=Fmi2Variability.continuous))
+        self.register_variable(Real("fail_at", causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed))
+        self.register_variable(Integer("mode", causality=Fmi2Causality.parameter,
+                                       variability=Fmi2Variability.fixed))
+        self.register_variable(Real("delay", causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed))
+
+    def do_step(self, current_time, step_size):
+        if current_time + step_size > self.fail_at:
+            if self.mode == 1:
+                self.log(f"injected failure at t = {current_time}", Fmi2Status.error)
+                return False
+            if self.mode == 2:
+                raise RuntimeError(f"injected exception at t = {current_time}")
+            if self.mode == 3:
+                self.omega_meas = math.nan
+                return True
+            if self.mode == 4:
+                time.sleep(self.delay)
+        a = math.exp(-step_size / 0.036)
+        self.omega_meas = a * self.omega_meas + (1 - a) * self.V / 1.4067
+        return True
