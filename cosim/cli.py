@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -16,6 +17,7 @@ from .fmu import FMUError
 from .plain import closed_loop
 from .reference import PAPER_PROFILE
 from .scenario import ScenarioError, bundled, load
+from .sweep import SweepError
 from .timing import TimingError, UniformTiming
 
 
@@ -69,6 +71,29 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep import Sweep, parse_grid
+
+    grids = [parse_grid(g) for g in args.grid or []]
+    scenario_name = Path(args.scenario).stem
+    out = Path(args.out) if args.out else Path("sweeps") / scenario_name
+    sweep = Sweep(args.scenario, grids, seeds=args.seeds, out_dir=out, workers=args.workers,
+                  scheduler=args.scheduler, resume=args.resume, overrides=args.set or [],
+                  fmu_dir=args.fmu_dir, max_wall_time=args.max_wall_time,
+                  keep_results=args.keep_results, plot=args.plot)
+    where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} worker(s)"
+    print(f"sweep of {scenario_name}: {len(sweep.points)} runs"
+          f" ({' x '.join(str(len(v)) for _, v in grids) or '1'} grid points x {args.seeds} seeds) on {where}")
+    result = sweep.run()
+    print(f"  {result.n_done} runs done ({result.n_failed} failed), {result.n_skipped} already in"
+          f" {out}/sweep.csv, {result.wall_time_s:.1f} s")
+    print(f"  {out}/sweep.csv, {out}/summary.csv" + (f", {out}/sweep_{args.plot}.png" if grids and args.plot else ""))
+    if result.interrupted:
+        print("emc-cosim sweep: interrupted; finished runs are kept, --resume goes on", file=sys.stderr)
+        return 130
+    return 1 if result.n_failed else 0
+
+
 def _list(args: argparse.Namespace) -> int:
     for name, path in bundled().items():
         try:
@@ -100,6 +125,23 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--max-wall-time", type=float, help="stop the run after this many seconds")
     run.set_defaults(func=_run)
 
+    sw = sub.add_parser("sweep", help="grids x seeds of runs on Dask (local cluster by default)")
+    sw.add_argument("scenario", help="bundled scenario name or a .toml path")
+    sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
+                    help="a grid axis by dotted path, e.g. timing.max=0.05,0.1,0.15 (repeatable)")
+    sw.add_argument("--seeds", type=int, default=1, help="seeds per grid point: seed, seed+1, ...")
+    sw.add_argument("--out", help="output folder (default sweeps/<scenario>)")
+    where = sw.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    where.add_argument("--scheduler", help="address of a running Dask scheduler, tcp://host:port")
+    sw.add_argument("--resume", action="store_true", help="skip the runs already in sweep.csv")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE", help="override for every run")
+    sw.add_argument("--plot", default="rmse_tracking", help="metric plotted against the first grid axis")
+    sw.add_argument("--keep-results", action="store_true", help="also keep each run's results.csv")
+    sw.add_argument("--fmu-dir", type=Path, help="where the bundled FMUs are (built if stale)")
+    sw.add_argument("--max-wall-time", type=float, help="per-run wall-clock limit, s")
+    sw.set_defaults(func=_sweep)
+
     lst = sub.add_parser("list", help="the bundled scenarios")
     lst.set_defaults(func=_list)
     return parser
@@ -109,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ModelError, TimingError, ScenarioError, FMUError) as exc:
+    except (ModelError, TimingError, ScenarioError, FMUError, SweepError) as exc:
         print(f"emc-cosim: error: {exc}", file=sys.stderr)
         return 2
 

@@ -91,9 +91,15 @@ class _Port:
 class System:
     """The scenario's FMUs loaded, checked against their model descriptions, instantiated."""
 
-    def __init__(self, scenario: Scenario, fmu_dir: Path | None = None):
+    def __init__(self, scenario: Scenario, fmu_dir: Path | None = None, *, fmu_loader=None,
+                 build: bool = True):
+        """``fmu_loader(path) -> FMUFile`` supplies (cached) FMU files that this system then
+        neither extracts nor deletes (sweeps load each FMU once per worker process);
+        ``build = False`` never (re)builds the bundled FMUs."""
         self.scenario = scenario
         self.fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
+        self.fmu_loader = fmu_loader
+        self.build = build
         self.rebuilt: list[str] = []
         self.files: dict[str, FMUFile] = {}
         self.slaves: dict[str, Slave] = {}
@@ -111,17 +117,17 @@ class System:
 
     def _load(self) -> None:
         bundled = sorted({i.fmu for i in self.scenario.instances if i.fmu in BUNDLED_FMUS})
-        if bundled:
+        if bundled and self.build:
             self.rebuilt = ensure_built(self.fmu_dir, bundled)
+        self.file_of: dict[str, FMUFile] = {}
         for spec in self.scenario.instances:
             path = self._fmu_path(spec)
             key = str(path.resolve())
             if key not in self.files:
                 try:
-                    self.files[key] = FMUFile(path)
+                    self.files[key] = (self.fmu_loader or FMUFile)(path)
                 except FMULoadError as exc:
                     raise ScenarioError(self.scenario.file, f"instances.{spec.name}.fmu", str(exc)) from None
-            self.file_of = getattr(self, "file_of", {})
             self.file_of[spec.name] = self.files[key]
 
     def variable(self, ref: str):
@@ -204,8 +210,9 @@ class System:
             except FMUError:
                 pass
         self.slaves.clear()
-        for f in self.files.values():
-            f.close()
+        if self.fmu_loader is None:
+            for f in self.files.values():
+                f.close()
         self.files.clear()
 
 
@@ -229,8 +236,9 @@ class Master:
 
     def __init__(self, scenario: Scenario, out_dir: Path, *, fmu_dir: Path | None = None,
                  plots: bool | None = None, max_wall_time: float | None = None,
-                 flush_every: int = 200):
+                 flush_every: int = 200, fmu_loader=None, build: bool = True):
         self.scenario = scenario
+        self.fmu_loader, self.build = fmu_loader, build
         self.out_dir = Path(out_dir)
         self.fmu_dir = fmu_dir
         self.plots = scenario.plots["enabled"] if plots is None else plots
@@ -406,7 +414,7 @@ class Master:
             (self.out_dir / stale).unlink(missing_ok=True)
         write_json(self.out_dir / "scenario.json", {"file": str(sc.file), **sc.raw})
         wall0 = time.perf_counter()
-        system = System(sc, self.fmu_dir)
+        system = System(sc, self.fmu_dir, fmu_loader=self.fmu_loader, build=self.build)
         status, error, where = "ok", None, None
         recorder = metrics = None
         try:

@@ -1,0 +1,496 @@
+"""Parameter sweeps and Monte Carlo studies on Dask: the cartesian product of grids x seeds,
+each point one co-simulation run.
+
+Runs go to a ``dask.distributed`` cluster: a ``LocalCluster`` with one single-threaded worker
+process per core by default, or an existing cluster (``--scheduler tcp://host:port``). The
+workers need not share a file system with the client: every file a run needs (the FMUs, a
+replayed timestamp file, CSV signals) is read by the client, sent once to each worker
+(``scatter(broadcast=True)``) and cached there by content hash; each worker process extracts
+and loads each FMU once and reuses it for all its runs.
+
+``sweep.csv`` gets one row per run as runs finish (grid values, seed, every metric, status,
+error), so an interrupted or crashed sweep keeps what was done and ``--resume`` skips it.
+``summary.csv`` has mean, std, min and max of every metric per grid point.
+"""
+
+from __future__ import annotations
+
+import atexit
+import csv
+import ctypes
+import hashlib
+import itertools
+import json
+import math
+import os
+import shutil
+import socket
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .scenario import Scenario, ScenarioError, load, parse_override, validate
+
+METRIC_KEYS = ("rmse_tracking", "rmse_model_error", "max_abs_model_error",
+               "frac_model_error_within_resolution", "rms_u_trk", "n_steps", "n_lost",
+               "n_lost_sensor", "n_lost_actuator", "mean_interval_s", "min_interval_s",
+               "max_interval_s", "t_end", "wall_time_s")
+ASSET = "asset://"
+
+
+class SweepError(ValueError):
+    """A sweep that cannot start (bad grid, resume of another sweep...)."""
+
+
+# ------------------------------------------------------------------------------ planning
+def parse_grid(text: str) -> tuple[str, list]:
+    """``key=v1,v2,...`` -> (key, values); each value read as TOML (numbers, true, "x")."""
+    if "=" not in text:
+        raise SweepError(f"--grid {text!r}: expected key=v1,v2,...")
+    key, values = text.split("=", 1)
+    key = key.strip()
+    items = [v.strip() for v in values.split(",")]
+    if not key or not values.strip() or any(not v for v in items):
+        raise SweepError(f"--grid {text!r}: expected key=v1,v2,... with no empty value")
+    parsed = [parse_override(f"{key}={v}")[1] for v in items]
+    if len(set(map(repr, parsed))) != len(parsed):
+        raise SweepError(f"--grid {text!r}: repeated value")
+    return key, parsed
+
+
+@dataclass(frozen=True)
+class Point:
+    run_id: str
+    grid: tuple[tuple[str, Any], ...]
+    seed: int
+
+    @property
+    def overrides(self) -> list[str]:
+        return [f"{k}={json.dumps(v)}" for k, v in self.grid] + [f"seed={self.seed}"]
+
+    @property
+    def grid_id(self) -> str:
+        return "|".join(f"{k}={v!r}" for k, v in self.grid) or "(base)"
+
+
+def plan(grids: list[tuple[str, list]], seeds: list[int]) -> list[Point]:
+    keys = [k for k, _ in grids]
+    if len(set(keys)) != len(keys):
+        raise SweepError(f"--grid: key given twice in {keys}")
+    if "seed" in keys:
+        raise SweepError("--grid seed=...: use --seeds for Monte Carlo over seeds")
+    points = []
+    for combo in itertools.product(*[v for _, v in grids]):
+        grid = tuple(zip(keys, combo))
+        for seed in seeds:
+            rid = "|".join([f"{k}={v!r}" for k, v in grid] + [f"seed={seed}"])
+            points.append(Point(rid, grid, seed))
+    return points
+
+
+def _asset_paths(sc: Scenario, fmu_dir: Path) -> dict[str, Path]:
+    """Key in the raw scenario -> the local file a run needs."""
+    from .master import BUNDLED_FMUS
+
+    out = {}
+    for inst in sc.instances:
+        path = fmu_dir / f"{inst.fmu}.fmu" if inst.fmu in BUNDLED_FMUS else Path(inst.fmu)
+        out[f"instances.{inst.name}.fmu"] = path
+    if sc.timing.kind == "replay":
+        out["timing.file"] = sc.timing.file
+    for k, s in enumerate(sc.signals):
+        if s.kind == "csv":
+            out[f"signals.{k}.file"] = s.options["file"]
+    return out
+
+
+def _set_raw(raw: dict, key: str, value: str) -> None:
+    node: Any = raw
+    parts = key.split(".")
+    for i, part in enumerate(parts[:-1]):
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    last = parts[-1]
+    if isinstance(node, list):
+        node[int(last)] = value
+    else:
+        node[last] = value
+
+
+# ------------------------------------------------------------------------------ the worker side
+_CACHE: dict[str, Any] = {"dir": None, "fmus": {}, "libs": [], "loads": 0, "runs": 0}
+
+
+def _cache_dir() -> Path:
+    if _CACHE["dir"] is None:
+        _CACHE["dir"] = Path(tempfile.mkdtemp(prefix="emc_cosim_worker_"))
+        atexit.register(_cleanup)
+    return _CACHE["dir"]
+
+
+def _cleanup() -> None:
+    for f in _CACHE["fmus"].values():
+        f.close()
+    if _CACHE["dir"] is not None:
+        shutil.rmtree(_CACHE["dir"], ignore_errors=True)
+
+
+def _materialize(digest: str, name: str, data: bytes) -> Path:
+    path = _cache_dir() / digest / name
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".part")
+        tmp.write_bytes(data)
+        tmp.replace(path)
+    return path
+
+
+def _cached_fmu(path: Path):
+    """Each FMU once per process: extracted once, its library kept loaded between runs."""
+    from fmpy import platform, sharedLibraryExtension
+
+    from .fmu import FMUFile
+
+    key = str(path)
+    f = _CACHE["fmus"].get(key)
+    if f is None:
+        f = FMUFile(path)
+        lib = f.unzip_dir / "binaries" / platform / f"{f.model_identifier}{sharedLibraryExtension}"
+        _CACHE["libs"].append(ctypes.CDLL(str(lib)))      # never unloaded by freeInstance
+        _CACHE["fmus"][key] = f
+        _CACHE["loads"] += 1
+    return f
+
+
+def run_point(spec: dict, assets: dict[str, bytes]) -> dict:
+    """Run one point on a worker; never raises: a failure is a row with its error."""
+    from .master import Master
+
+    row = {"run_id": spec["run_id"], "status": "failed", "error": ""}
+    start = time.perf_counter()
+    out_dir = None
+    try:
+        raw = json.loads(spec["raw"])
+        for key, (digest, name) in spec["assets"].items():
+            _set_raw(raw, key, str(_materialize(digest, name, assets[digest])))
+        scenario = validate(raw, Path(spec["file"]))
+        out_dir = Path(tempfile.mkdtemp(prefix="run_", dir=_cache_dir()))
+        result = Master(scenario, out_dir, plots=False, max_wall_time=spec.get("max_wall_time"),
+                        fmu_loader=_cached_fmu, build=False).run()
+        row.update({k: result.metrics.get(k) for k in METRIC_KEYS})
+        row["status"] = result.status
+        row["error"] = result.error or ""
+        if spec.get("keep_results"):
+            row["_results_csv"] = (out_dir / "results.csv").read_text()
+    except Exception as exc:  # a row, never a lost sweep
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    finally:
+        if out_dir is not None:
+            shutil.rmtree(out_dir, ignore_errors=True)
+    _CACHE["runs"] += 1
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    row["fmu_loads"] = _CACHE["loads"]
+    row["run_wall_s"] = time.perf_counter() - start
+    return row
+
+
+# ------------------------------------------------------------------------------ the client side
+class Progress:
+    """Runs done / total, failures and ETA on one line (stderr)."""
+
+    def __init__(self, total: int, done: int = 0, stream=sys.stderr, enabled: bool = True):
+        self.total, self.done, self.failed = total, done, 0
+        self.start_done, self.start = done, time.perf_counter()
+        self.stream, self.enabled = stream, enabled
+        self.tty = enabled and hasattr(stream, "isatty") and stream.isatty()
+        self._last = 0.0
+
+    def update(self, failed: bool) -> None:
+        self.done += 1
+        self.failed += failed
+        now = time.perf_counter()
+        if self.enabled and (self.tty or now - self._last > 2.0 or self.done == self.total):
+            self._last = now
+            self.stream.write(("\r" if self.tty else "") + self.line() + ("" if self.tty else "\n"))
+            self.stream.flush()
+
+    def line(self) -> str:
+        elapsed = time.perf_counter() - self.start
+        new = self.done - self.start_done
+        rate = new / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else math.inf
+        width = 30
+        filled = int(width * self.done / self.total) if self.total else width
+        eta_s = "--:--" if not math.isfinite(eta) else f"{int(eta) // 60:02d}:{int(eta) % 60:02d}"
+        return (f"[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} runs"
+                f"  {self.failed} failed  ETA {eta_s}")
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+@dataclass
+class SweepResult:
+    out_dir: Path
+    n_total: int
+    n_done: int
+    n_failed: int
+    n_skipped: int
+    interrupted: bool
+    wall_time_s: float
+
+
+class Sweep:
+    def __init__(self, scenario: str | Path, grids: list[tuple[str, list]], *, seeds: int = 1,
+                 out_dir: str | Path, workers: int | None = None, scheduler: str | None = None,
+                 resume: bool = False, overrides: list[str] | tuple = (), fmu_dir: Path | None = None,
+                 max_wall_time: float | None = None, keep_results: bool = False,
+                 progress: bool = True, plot: str | None = "rmse_tracking"):
+        from .paths import default_fmu_dir
+
+        if seeds < 1:
+            raise SweepError(f"--seeds {seeds}: expected an integer >= 1")
+        if workers is not None and workers < 1:
+            raise SweepError(f"--workers {workers}: expected an integer >= 1")
+        if workers is not None and scheduler:
+            raise SweepError("--workers and --scheduler exclude each other")
+        self.scenario_arg, self.grids = scenario, grids
+        self.overrides = list(overrides)
+        self.base = load(scenario, self.overrides)          # a bad base scenario stops here
+        for key, values in grids:                            # and so does a bad grid key
+            load(scenario, self.overrides + [f"{key}={json.dumps(values[0])}"])
+        self.seeds = [self.base.seed + i for i in range(seeds)]
+        self.points = plan(grids, self.seeds)
+        self.out_dir = Path(out_dir)
+        self.workers, self.scheduler = workers, scheduler
+        self.resume, self.keep_results = resume, keep_results
+        self.fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
+        self.max_wall_time, self.progress, self.plot = max_wall_time, progress, plot
+        self.columns = ["run_id"] + [k for k, _ in grids] + ["seed", "status", "error", *METRIC_KEYS,
+                                                              "worker", "fmu_loads", "run_wall_s"]
+
+    # .......................................................................... files
+    @property
+    def sweep_csv(self) -> Path:
+        return self.out_dir / "sweep.csv"
+
+    def _meta(self) -> dict:
+        return {"scenario": str(self.base.file), "overrides": self.overrides,
+                "grids": [[k, v] for k, v in self.grids], "seeds": self.seeds,
+                "columns": self.columns}
+
+    def _prepare_files(self) -> set[str]:
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        meta_path = self.out_dir / "sweep.json"
+        done: set[str] = set()
+        if self.sweep_csv.exists() and self.resume:
+            old = json.loads(meta_path.read_text()) if meta_path.exists() else None
+            if old is None or old.get("columns") != self.columns or old.get("scenario") != str(self.base.file):
+                raise SweepError(f"{self.sweep_csv}: --resume of a different sweep (scenario or grid"
+                                 " keys differ); use another --out")
+            with open(self.sweep_csv, newline="") as f:
+                done = {row["run_id"] for row in csv.DictReader(f)}
+        elif self.sweep_csv.exists():
+            raise SweepError(f"{self.sweep_csv} exists: use --resume to continue it or another --out")
+        else:
+            with open(self.sweep_csv, "w", newline="") as f:
+                csv.writer(f).writerow(self.columns)
+        meta_path.write_text(json.dumps(self._meta(), indent=1) + "\n")
+        return done
+
+    def _append(self, rows: list[dict]) -> None:
+        with open(self.sweep_csv, "a", newline="") as f:
+            w = csv.writer(f)
+            for row in rows:
+                w.writerow(["" if row.get(c) is None else row.get(c) for c in self.columns])
+
+    # .......................................................................... specs
+    def _specs(self, points: list[Point]):
+        """Run specs and the files they need; points whose scenario is invalid become rows."""
+        from .paths import ensure_built
+
+        specs, assets, failed = [], {}, []
+        ensured = False
+        for p in points:
+            grid_values = dict(p.grid)
+            try:
+                sc = load(self.scenario_arg, self.overrides + p.overrides)
+            except ScenarioError as exc:
+                failed.append({"run_id": p.run_id, **grid_values, "seed": p.seed, "status": "failed",
+                               "error": f"ScenarioError: {exc}"})
+                continue
+            from .master import BUNDLED_FMUS
+            if not ensured and any(i.fmu in BUNDLED_FMUS for i in sc.instances):
+                ensure_built(self.fmu_dir)
+                ensured = True
+            raw = json.loads(json.dumps(sc.raw))
+            refs = {}
+            for key, path in _asset_paths(sc, self.fmu_dir).items():
+                try:
+                    data = Path(path).read_bytes()
+                except OSError as exc:
+                    failed.append({"run_id": p.run_id, **grid_values, "seed": p.seed,
+                                   "status": "failed", "error": f"{key}: {path}: {exc.strerror}"})
+                    break
+                digest = hashlib.sha256(data).hexdigest()[:16]
+                assets[digest] = data
+                refs[key] = (digest, Path(path).name)
+            else:
+                specs.append(({"run_id": p.run_id, "raw": json.dumps(raw), "file": str(sc.file),
+                               "assets": refs, "max_wall_time": self.max_wall_time,
+                               "keep_results": self.keep_results}, p))
+        return specs, assets, failed
+
+    # .......................................................................... run
+    def _client(self):
+        from distributed import Client, LocalCluster
+
+        if self.scheduler:
+            return Client(self.scheduler, timeout="20s"), None
+        n = self.workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40)
+        return Client(cluster), cluster
+
+    def run(self) -> SweepResult:
+        start = time.perf_counter()
+        done_ids = self._prepare_files()
+        todo = [p for p in self.points if p.run_id not in done_ids]
+        specs, assets, failed = self._specs(todo)
+        self._append(failed)
+        progress = Progress(len(self.points), done=len(self.points) - len(todo) + len(failed),
+                            enabled=self.progress)
+        progress.failed = len(failed)
+        n_done, n_failed, interrupted = len(failed), len(failed), False
+        if specs:
+            from distributed import as_completed
+
+            client, cluster = self._client()
+            futures = []
+            try:
+                shipped = client.scatter(assets, broadcast=True) if assets else {}
+                by_key = {}
+                for spec, point in specs:
+                    needed = {d: shipped[d] for d, _ in spec["assets"].values()}
+                    fut = client.submit(run_point, spec, needed, pure=False,
+                                        key=f"run-{hashlib.sha1(spec['run_id'].encode()).hexdigest()[:12]}"
+                                            f"-{time.time_ns()}")
+                    by_key[fut.key] = point
+                    futures.append(fut)
+                for fut in as_completed(futures):
+                    point = by_key[fut.key]
+                    try:
+                        row = fut.result()
+                    except Exception as exc:          # the worker died, say
+                        row = {"run_id": point.run_id, "status": "failed",
+                               "error": f"{type(exc).__name__}: {exc}"}
+                    row.update(dict(point.grid))
+                    row["seed"] = point.seed
+                    results_csv = row.pop("_results_csv", None)
+                    if results_csv is not None:
+                        run_dir = self.out_dir / "runs" / hashlib.sha1(point.run_id.encode()).hexdigest()[:12]
+                        run_dir.mkdir(parents=True, exist_ok=True)
+                        (run_dir / "results.csv").write_text(results_csv)
+                        (run_dir / "run_id.txt").write_text(point.run_id + "\n")
+                    self._append([row])
+                    n_done += 1
+                    bad = row.get("status") != "ok"
+                    n_failed += bad
+                    progress.update(bad)
+            except KeyboardInterrupt:
+                interrupted = True
+                for fut in futures:
+                    fut.cancel()
+            finally:
+                progress.close()
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+        write_summary(self.sweep_csv, self.out_dir / "summary.csv", [k for k, _ in self.grids])
+        if self.plot and self.grids:
+            try:
+                plot_metric(self.out_dir / "summary.csv", self.plot, self.grids[0][0],
+                            [k for k, _ in self.grids], self.out_dir / f"sweep_{self.plot}.png")
+            except (KeyError, ValueError) as exc:
+                print(f"emc-cosim sweep: no plot: {exc}", file=sys.stderr)
+        return SweepResult(self.out_dir, len(self.points), n_done, n_failed,
+                           len(self.points) - len(todo), interrupted, time.perf_counter() - start)
+
+
+# ------------------------------------------------------------------------------ summary, plot
+def _number(x: str) -> float | None:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def write_summary(sweep_csv: Path, summary_csv: Path, grid_keys: list[str]) -> list[dict]:
+    """Per grid point: n_runs, n_ok, n_failed and mean, std, min, max of each metric (ok runs)."""
+    with open(sweep_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
+    groups: dict[tuple, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(tuple(row.get(k, "") for k in grid_keys), []).append(row)
+    out = []
+    for key, members in groups.items():
+        ok = [r for r in members if r.get("status") == "ok"]
+        entry = dict(zip(grid_keys, key))
+        entry.update({"n_runs": len(members), "n_ok": len(ok), "n_failed": len(members) - len(ok)})
+        for m in METRIC_KEYS:
+            vals = [v for v in (_number(r.get(m)) for r in ok) if v is not None]
+            n = len(vals)
+            mean = sum(vals) / n if n else None
+            std = math.sqrt(sum((v - mean) ** 2 for v in vals) / (n - 1)) if n > 1 else (0.0 if n else None)
+            entry.update({f"{m}_mean": mean, f"{m}_std": std,
+                          f"{m}_min": min(vals) if n else None, f"{m}_max": max(vals) if n else None})
+        out.append(entry)
+    out.sort(key=lambda e: [(_number(e[k]) if _number(e[k]) is not None else math.inf, str(e[k]))
+                            for k in grid_keys])
+    columns = grid_keys + ["n_runs", "n_ok", "n_failed"] + [f"{m}_{s}" for m in METRIC_KEYS
+                                                          for s in ("mean", "std", "min", "max")]
+    with open(summary_csv, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(columns)
+        for e in out:
+            w.writerow(["" if e.get(c) is None else e.get(c) for c in columns])
+    return out
+
+
+def plot_metric(summary_csv: Path, metric: str, axis: str, grid_keys: list[str], path: Path) -> Path:
+    """``metric`` (mean ± std over seeds) against grid ``axis``, one line per other combination."""
+    from .plots import _pyplot
+
+    if f"{metric}_mean" not in ("".join(f"{m}_mean," for m in METRIC_KEYS)).split(","):
+        raise KeyError(f"unknown metric {metric!r} (metrics: {', '.join(METRIC_KEYS)})")
+    with open(summary_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
+    others = [k for k in grid_keys if k != axis]
+    lines: dict[tuple, list] = {}
+    for r in rows:
+        x, y = _number(r[axis]), _number(r[f"{metric}_mean"])
+        if x is None or y is None:
+            continue
+        lines.setdefault(tuple(r[k] for k in others), []).append((x, y, _number(r[f"{metric}_std"]) or 0.0))
+    if not lines:
+        raise ValueError(f"no numeric {axis} / {metric} values to plot")
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, pts in sorted(lines.items()):
+        pts.sort()
+        ax.errorbar([p[0] for p in pts], [p[1] for p in pts], yerr=[p[2] for p in pts], marker="o",
+                    capsize=3, label=", ".join(f"{k}={v}" for k, v in zip(others, label)) or None)
+    ax.set_xlabel(axis)
+    ax.set_ylabel(f"{metric} (mean ± std over seeds)")
+    ax.grid(alpha=0.3)
+    if others:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
