@@ -94,6 +94,18 @@ def _sweep(args: argparse.Namespace) -> int:
     return 1 if result.n_failed else 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from .report import run_report
+
+    out = Path(args.out) if args.out else Path("report")
+    summary = run_report(out, seeds=args.seeds, quick=args.quick, workers=args.workers,
+                         scheduler=args.scheduler, fmu_dir=args.fmu_dir)
+    print(f"report in {out}/report.md ({summary['wall_time_s']:.0f} s, {summary['seeds']} seed(s))")
+    for key in ("rmse_emc", "rmse_pi", "rmse_ratio", "critical_tmax_euler", "critical_tmax_exact"):
+        print(f"  {key:22s} {_fmt(summary.get(key))}")
+    return 0
+
+
 def _list(args: argparse.Namespace) -> int:
     for name, path in bundled().items():
         try:
@@ -141,6 +153,16 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--fmu-dir", type=Path, help="where the bundled FMUs are (built if stale)")
     sw.add_argument("--max-wall-time", type=float, help="per-run wall-clock limit, s")
     sw.set_defaults(func=_sweep)
+
+    rep = sub.add_parser("report", help="run the paper's experiments and write report.md")
+    rep.add_argument("--out", help="output folder (default report/)")
+    rep.add_argument("--seeds", type=int, help="seeds per study (default 10; 1 with --quick)")
+    rep.add_argument("--quick", action="store_true", help="short runs, fewer grid points")
+    where2 = rep.add_mutually_exclusive_group()
+    where2.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    where2.add_argument("--scheduler", help="address of a running Dask scheduler")
+    rep.add_argument("--fmu-dir", type=Path, help="where the bundled FMUs are (built if stale)")
+    rep.set_defaults(func=_report)
 
     lst = sub.add_parser("list", help="the bundled scenarios")
     lst.set_defaults(func=_list)

@@ -63,6 +63,22 @@ class Variable:
     start: object
 
 
+def _typed_start(v):
+    """fmpy gives start values as the XML's strings: convert them to the variable's type."""
+    if v.start is None:
+        return None
+    try:
+        if v.type == "Real":
+            return float(v.start)
+        if v.type in ("Integer", "Enumeration"):
+            return int(v.start)
+        if v.type == "Boolean":
+            return str(v.start).strip().lower() in ("true", "1")
+    except ValueError:
+        raise FMULoadError(f"variable {v.name}: start value {v.start!r} is not a {v.type}") from None
+    return v.start
+
+
 def _safe_extract(path: Path, target: Path) -> None:
     """Extract the zip ``path`` into ``target``, refusing entries that would land outside it."""
     root = target.resolve()
@@ -103,7 +119,7 @@ class FMUFile:
         self.model_identifier = cs.modelIdentifier
         self.guid = self.description.guid
         self.variables = {v.name: Variable(v.name, v.valueReference, v.type, v.causality,
-                                           v.variability, v.unit, v.start)
+                                           v.variability, v.unit, _typed_start(v))
                           for v in self.description.modelVariables}
         binary = f"binaries/{platform}/{self.model_identifier}{sharedLibraryExtension}"
         with zipfile.ZipFile(self.path) as zf:

@@ -471,10 +471,10 @@ class Master:
         values: dict = {}
         for inst in insts:
             self._read(inst, float(times[0]), values)
-            for k in inst.write_keys:
-                values.setdefault(k, system.variable(k).start)
-            for var in inst.actuated:
-                values.setdefault(f"{inst.name}.{var}", system.variable(f"{inst.name}.{var}").start or 0.0)
+            for key in inst.write_keys + [f"{inst.name}.{v}" for v in inst.actuated]:
+                var = system.variable(key)
+                default = {"Boolean": False, "Integer": 0}.get(var.type, 0.0)
+                values.setdefault(key, default if var.start is None else var.start)
         self._seq = 0
         columns = self.columns
         limit = self.max_wall_time

@@ -200,8 +200,10 @@ def run_point(spec: dict, assets: dict[str, bytes]) -> dict:
 class Progress:
     """Runs done / total, failures and ETA on one line (stderr)."""
 
-    def __init__(self, total: int, done: int = 0, stream=sys.stderr, enabled: bool = True):
+    def __init__(self, total: int, done: int = 0, stream=sys.stderr, enabled: bool = True,
+                 label: str = ""):
         self.total, self.done, self.failed = total, done, 0
+        self.label = f"{label} " if label else ""
         self.start_done, self.start = done, time.perf_counter()
         self.stream, self.enabled = stream, enabled
         self.tty = enabled and hasattr(stream, "isatty") and stream.isatty()
@@ -224,7 +226,7 @@ class Progress:
         width = 30
         filled = int(width * self.done / self.total) if self.total else width
         eta_s = "--:--" if not math.isfinite(eta) else f"{int(eta) // 60:02d}:{int(eta) % 60:02d}"
-        return (f"[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} runs"
+        return (f"{self.label}[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} runs"
                 f"  {self.failed} failed  ETA {eta_s}")
 
     def close(self) -> None:
@@ -249,7 +251,8 @@ class Sweep:
                  out_dir: str | Path, workers: int | None = None, scheduler: str | None = None,
                  resume: bool = False, overrides: list[str] | tuple = (), fmu_dir: Path | None = None,
                  max_wall_time: float | None = None, keep_results: bool = False,
-                 progress: bool = True, plot: str | None = "rmse_tracking"):
+                 progress: bool = True, plot: str | None = "rmse_tracking", client=None,
+                 label: str = ""):
         from .paths import default_fmu_dir
 
         if seeds < 1:
@@ -270,6 +273,8 @@ class Sweep:
         self.resume, self.keep_results = resume, keep_results
         self.fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
         self.max_wall_time, self.progress, self.plot = max_wall_time, progress, plot
+        self.client = client                 # an existing dask Client (kept open), or None
+        self.label = label
         self.columns = ["run_id"] + [k for k, _ in grids] + ["seed", "status", "error", *METRIC_KEYS,
                                                               "worker", "fmu_loads", "run_wall_s"]
 
@@ -349,6 +354,8 @@ class Sweep:
     def _client(self):
         from distributed import Client, LocalCluster
 
+        if self.client is not None:
+            return self.client, None
         if self.scheduler:
             return Client(self.scheduler, timeout="20s"), None
         n = self.workers or os.cpu_count() or 1
@@ -363,7 +370,7 @@ class Sweep:
         specs, assets, failed = self._specs(todo)
         self._append(failed)
         progress = Progress(len(self.points), done=len(self.points) - len(todo) + len(failed),
-                            enabled=self.progress)
+                            enabled=self.progress, label=self.label)
         progress.failed = len(failed)
         n_done, n_failed, interrupted = len(failed), len(failed), False
         if specs:
@@ -407,7 +414,8 @@ class Sweep:
                     fut.cancel()
             finally:
                 progress.close()
-                client.close()
+                if client is not self.client:
+                    client.close()
                 if cluster is not None:
                     cluster.close()
         write_summary(self.sweep_csv, self.out_dir / "summary.csv", [k for k, _ in self.grids])

@@ -7,16 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from cosim.analysis import loop_matrix, stability_limit
 from emc_fmu import EMCController, EMCParams
 from emc_fmu import constants as c
-from emc_fmu.discretize import (
-    EULER,
-    EXACT,
-    disturbance_gain,
-    internal_model,
-    observer_gain,
-    tracking_pi_gains,
-)
+from emc_fmu.discretize import EULER, EXACT
 
 TS = (0.01, 0.03, 0.05, 0.07, 0.10, 0.15, 0.20, 0.30)
 TABLE = {  # DESIGN.md §4
@@ -24,27 +18,6 @@ TABLE = {  # DESIGN.md §4
     (EXACT, c.TAU_M_S): (0.975, 0.926, 0.880, 0.836, 0.774, 0.681, 0.599, 0.463),
     (EULER, 0.1): (0.979, 0.940, 0.901, 0.861, 0.787, 0.854, 0.966, 1.093),
 }
-
-
-def loop_matrix(ts, method, tau_design, tau_plant=c.TAU_M_S):
-    """Closed loop with r = 0; states [omega_plant, omega_m, x_d1, x_d2, v]."""
-    m = internal_model(ts, tau_design, c.K_V, method)
-    k = np.array(observer_gain(m, c.MU_N))
-    k_p, k_i = tracking_pi_gains(m, c.MU_K)
-    m1, m2 = disturbance_gain(m)
-    a_p = math.exp(-ts / tau_plant)
-    b_p = (1 - a_p) / c.K_V
-    u = np.array([0.0, -k_p, -m1, -m2, 1.0])          # u = k_p (0 - omega_m) + v - M x_d
-    f = np.zeros((5, 5))
-    f[0, 0] = a_p
-    f[0] += b_p * u
-    f[1:4, 1:4] = m.state_matrix()
-    f[1:4] += np.outer(m.input_vector(), u)
-    f[1:4, 0] += k
-    f[1:4, 1] -= k
-    f[4, 4] = 1.0
-    f[4, 1] -= k_i                                     # v += k_i e_bar, e_bar = -omega_m
-    return f
 
 
 @pytest.mark.parametrize("key", TABLE)
@@ -112,3 +85,9 @@ def test_euler_diverges_and_exact_converges_at_150_ms():
     exact = plant_speeds_with_controller(EXACT, c.TAU_M_S, 0.15, 80)
     assert abs(euler[-1]) > 1e6
     assert abs(exact[-1]) < 1e-6
+
+
+def test_stability_limits_bracket_the_table():
+    assert 0.07 < stability_limit(EULER, c.TAU_M_S) < 0.10
+    assert 0.20 < stability_limit(EULER, 0.1) < 0.30
+    assert stability_limit(EXACT, c.TAU_M_S) is None

@@ -139,6 +139,15 @@ def test_lost_command_holds_the_previous_command_at_the_plant(tmp_path, fmu_dir)
     np.testing.assert_array_equal(res["motor.V"][~lost], res["ctrl.u"][~lost])
 
 
+def test_losing_the_very_first_packets(tmp_path, fmu_dir):
+    """Before any delivery the controller's input holds its start value (a float, not the
+    XML's string)."""
+    result, res = run(tmp_path, overrides=["network.sensor.loss.outages=[[0.0, 0.5]]"], fmu_dir=fmu_dir)
+    assert result.status == "ok", result.error
+    early = res["time"] < 0.5
+    assert np.all(res["ctrl.y"][early] == 0.0) and np.all(res["ctrl.y_valid"][early] == 0)
+
+
 def test_outage_window_loses_every_packet_inside_it(tmp_path, fmu_dir):
     result, res = run(tmp_path, overrides=["network.sensor.loss.outages=[[3.0, 5.0]]"], fmu_dir=fmu_dir)
     inside = (res["time"] >= 3.0) & (res["time"] < 5.0)
