@@ -53,7 +53,7 @@ def _run(args: argparse.Namespace) -> int:
     scenario = load(args.scenario, args.set or [])
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     result = run_scenario(scenario, out, fmu_dir=args.fmu_dir, plots=False if args.no_plots else None,
-                          max_wall_time=args.max_wall_time)
+                          max_wall_time=args.max_wall_time, hard_timeout=args.max_wall_time is not None)
     m = result.metrics
     if result.rebuilt:
         print(f"built the FMUs ({', '.join(result.rebuilt)}): they were missing or stale")
@@ -134,7 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override a scenario value by its dotted path, e.g. timing.max=0.15")
     run.add_argument("--no-plots", action="store_true", help="do not draw the PNG figures")
     run.add_argument("--fmu-dir", type=Path, help="where the bundled FMUs are (built if stale)")
-    run.add_argument("--max-wall-time", type=float, help="stop the run after this many seconds")
+    run.add_argument("--max-wall-time", type=float,
+                     help="stop the run after this many seconds of wall-clock time (an FMU call that"
+                          " never returns ends the process 2 s later, results kept)")
     run.set_defaults(func=_run)
 
     sw = sub.add_parser("sweep", help="grids x seeds of runs on Dask (local cluster by default)")

@@ -169,6 +169,7 @@ class Slave:
         self.fmu = fmu
         self.name = instance_name
         self.log: deque[LogRecord] = deque(maxlen=self.MAX_LOG)
+        self.n_logged = 0
         self.time: float | None = None
         self._callbacks = self._make_callbacks()
         self._slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
@@ -183,6 +184,7 @@ class Slave:
         from fmpy.logging import addLoggerProxy
 
         def logger(env, instance, status, category, message):
+            self.n_logged += 1
             self.log.append(LogRecord((instance or b"").decode(errors="replace"), status,
                                       (category or b"").decode(errors="replace"),
                                       (message or b"").decode(errors="replace")))
@@ -198,6 +200,22 @@ class Slave:
     def errors(self) -> list[str]:
         """Messages the FMU logged with status error or worse."""
         return [r.message for r in self.log if r.status >= 3]
+
+    def since(self, mark: int) -> list[LogRecord]:
+        """Records logged after ``n_logged`` was ``mark`` (as far as the log still holds)."""
+        new = self.n_logged - mark
+        return list(self.log)[-new:] if new > 0 else []
+
+    def errors_since(self, mark: int) -> list[str]:
+        return [r.message for r in self.since(mark) if r.status >= 3]
+
+    def failure(self, exc: FMICallException, time: float | None, mark: int | None = None) -> FMUError:
+        """The typed error for a failed raw fmpy call (the master's fast path calls fmpy
+        directly and converts here, in one place), with the messages logged since ``mark``."""
+        if exc.status >= 4:
+            self.fatal = True
+        records = self.since(mark) if mark is not None else list(self.log)[-5:]
+        return FMUError(self.name, exc.function, time, exc.status, [r.message for r in records])
 
     def _check(self, call: str, fn, *, time: float | None = None):
         n_before = len(self.log)

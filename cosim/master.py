@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fmpy.fmi1 import FMICallException
+
 from .fmu import FMUError, FMUFile, FMULoadError, Slave
 from .metrics import MetricsAccumulator
 from .network import Link, has_delay
@@ -218,25 +220,57 @@ class System:
 
 # ------------------------------------------------------------------------- the run
 class _Instance:
-    """Per-instance bookkeeping for the loop: what to set and read, and the command queue."""
+    """Per-instance plan of the loop, compiled once: value slots to write and read per FMI type,
+    the sensor links feeding it, its command queue (actuator links)."""
 
-    def __init__(self, spec, slave: Slave):
+    def __init__(self, spec, slave: Slave | None):
         self.spec, self.slave, self.name = spec, slave, spec.name
         self.controller = spec.role == "controller"
         self.inputs: list[str] = []          # set each step (connections, signals, valid flags)
-        self.outputs: list[str] = []         # read after each step
+        self.outputs: list[str] = []         # read after each step (outputs and any recorded variable)
         self.actuated: list[str] = []        # inputs fed by actuator links
-        self.queue: list = []                # (arrival time, seq, input name, value, send time)
-        self.last_send: dict[str, float] = {}
+        self.queue: list = []                # (arrival time, seq, slot, value, send time, vr, type)
+        self.last_send: dict[int, float] = {}
         self.sensor_delay = 0.0
 
 
+class _Link:
+    """A compiled connection: value slots of both ends and the network process."""
+
+    __slots__ = ("conn", "link", "src", "dst", "valid", "lost", "delay", "kind", "dst_inst",
+                 "src_inst", "vr", "type", "lossy", "delayed", "direct")
+
+    def __init__(self, conn, link, slot, system):
+        self.conn, self.link, self.kind = conn, link, conn.link
+        self.src, self.dst = slot[conn.src], slot[conn.dst]
+        self.src_inst = conn.src.split(".", 1)[0]
+        self.dst_inst = conn.dst.split(".", 1)[0]
+        self.valid = slot[conn.valid] if conn.valid else None
+        self.lost = slot.get(f"{conn.dst}.lost")
+        self.delay = slot.get(f"{conn.dst}.delay")
+        var = system.variable(conn.dst)
+        self.vr, self.type = var.value_reference, var.type
+        self.lossy = link is not None and (link.spec.loss.kind != "none" or bool(link.spec.loss.outages))
+        self.delayed = link is not None and has_delay(link.spec)
+        self.direct = False
+
+
 class Master:
-    """Runs one scenario. ``run()`` writes the results and returns a :class:`RunResult`."""
+    """Runs one scenario. ``run()`` writes the results and returns a :class:`RunResult`.
+
+    The loop works on one flat list of values (``vals``) with every variable at a fixed slot,
+    compiled once from the scenario: per step it only moves floats between slots and makes the
+    batched FMI calls (one get/set per FMI type and instance).
+    """
 
     def __init__(self, scenario: Scenario, out_dir: Path, *, fmu_dir: Path | None = None,
                  plots: bool | None = None, max_wall_time: float | None = None,
-                 flush_every: int = 200, fmu_loader=None, build: bool = True):
+                 flush_every: int = 500, fmu_loader=None, build: bool = True,
+                 max_discard_retries: int = 8, hard_timeout: bool = False, hard_grace_s: float = 2.0):
+        """``max_wall_time`` (s) stops the run between two steps once exceeded. With
+        ``hard_timeout`` a watchdog also ends the *process* ``hard_grace_s`` later if an FMU
+        call never returns (results flushed, metrics.json written, exit status 124): for
+        command-line runs, where a hung FMU must not hang the tool."""
         self.scenario = scenario
         self.fmu_loader, self.build = fmu_loader, build
         self.out_dir = Path(out_dir)
@@ -244,6 +278,9 @@ class Master:
         self.plots = scenario.plots["enabled"] if plots is None else plots
         self.max_wall_time = max_wall_time
         self.flush_every = flush_every
+        self.max_discard_retries = max_discard_retries
+        self.n_discard_retries = 0
+        self.hard_timeout, self.hard_grace_s = hard_timeout, hard_grace_s
 
     # .................................................................. set-up
     def _times(self, seed) -> np.ndarray:
@@ -258,12 +295,11 @@ class Master:
         self.times = self._times(seeds[0])
         insts = {s.name: _Instance(s, None) for s in sc.instances}
         self.insts = insts
-        self.links: list[tuple] = []              # (connection, Link)
+        links = []
         for k, c in enumerate(sc.connections):
             dst_inst, dst_var = c.dst.split(".", 1)
             src_inst, src_var = c.src.split(".", 1)
             insts[src_inst].outputs.append(src_var)
-            link = Link(sc.network[c.link], seeds[2 + k]) if c.link else None
             if c.link == "actuator":
                 insts[dst_inst].actuated.append(dst_var)
             else:
@@ -271,8 +307,8 @@ class Master:
             if c.valid:
                 v_inst, v_var = c.valid.split(".", 1)
                 insts[v_inst].inputs.append(v_var)
-            self.links.append((c, link))
-        self.signals = [(make_signal(s), s.targets) for s in sc.signals]
+            links.append((c, Link(sc.network[c.link], seeds[2 + k]) if c.link else None))
+        self.signals_spec = [(make_signal(s), s.targets) for s in sc.signals]
         for s in sc.signals:
             for target in s.targets:
                 i, v = target.split(".", 1)
@@ -281,8 +317,7 @@ class Master:
             + list(sc.metrics.model_error) + list(sc.metrics.command) + list(sc.plots["xy"])
         for ref in extra:
             i, v = ref.split(".", 1)
-            var = system.variable(ref)
-            if var.causality == "output" and v not in insts[i].outputs:
+            if system.variable(ref).causality != "input" and v not in insts[i].outputs:
                 insts[i].outputs.append(v)
         for inst in insts.values():
             inst.outputs = list(dict.fromkeys(inst.outputs))
@@ -290,148 +325,253 @@ class Master:
             if inst.spec.substep_flag and inst.spec.substep_flag in inst.inputs:
                 raise ScenarioError(sc.file, f"instances.{inst.name}.substep_flag",
                                     "the flag input is already driven by a connection or signal")
-        # columns: time, interval, every output read, every input set, network flags
-        cols = ["time", "interval"]
-        for inst in insts.values():
-            cols += [f"{inst.name}.{v}" for v in inst.outputs]
-        for inst in insts.values():
-            cols += [f"{inst.name}.{v}" for v in inst.inputs + inst.actuated]
-        for ref in extra:
-            if ref not in cols:
-                cols.append(ref)                  # parameters or locals asked for
-        self.flag_of_error: dict[str, str] = {}
-        for c, link in self.links:
+        controllers = [i for i in insts.values() if i.controller]
+        plants = [i for i in insts.values() if not i.controller]
+        # Row layout: values at t_k. Plant outputs are taken before the plants step, everything
+        # else (controller outputs, inputs, network flags) after the step.
+        pre = [f"{p.name}.{v}" for p in plants for v in p.outputs]
+        post = [f"{c_.name}.{v}" for c_ in controllers for v in c_.outputs]
+        post += [f"{i.name}.{v}" for i in insts.values() for v in i.inputs]
+        post += [f"{i.name}.{v}" for i in insts.values() for v in i.actuated]
+        flags = []
+        for c, link in links:
             if link is not None:
-                cols.append(f"{c.dst}.lost")
+                flags.append(f"{c.dst}.lost")
                 if c.link == "actuator" or has_delay(link.spec):
-                    cols.append(f"{c.dst}.delay")
-        for c, link in self.links:
-            if c.link == "sensor" and link is not None:
-                ctrl = c.dst.split(".", 1)[0]
+                    flags.append(f"{c.dst}.delay")
+        post += flags
+        self.columns = ["time", "interval"] + list(dict.fromkeys(pre + post))
+        # value slots: every variable the loop touches, then the 'held at t_k' copies of
+        # actuated inputs and the network flags (their column names are their keys)
+        keys = [f"{i.name}.{v}" for i in insts.values() for v in i.outputs + i.inputs + i.actuated]
+        keys += [f"{i.name}.{i.spec.substep_flag}" for i in insts.values() if i.spec.substep_flag]
+        keys += [f"held:{i.name}.{v}" for i in insts.values() for v in i.actuated] + flags
+        self.slot = slot = {k: n for n, k in enumerate(dict.fromkeys(keys))}
+        self.vals = [0.0] * len(slot)
+        self.pre_slots = [slot[k] for k in dict.fromkeys(pre)]
+        post_keys = [k for k in dict.fromkeys(pre + post) if k not in set(pre)]
+        self.post_slots = [slot[f"held:{k}"] if f"held:{k}" in slot else slot[k] for k in post_keys]
+        self.links = [_Link(c, link, slot, system) for c, link in links]
+        self.signals = [(fn, [slot[t] for t in targets]) for fn, targets in self.signals_spec]
+        # An actuator link with neither loss nor delay (and no sensor delay upstream) is a plain
+        # connection: the command is written with the plant's other inputs, no queue.
+        delayed_sensor = {lk.dst_inst for lk in self.links if lk.kind == "sensor" and lk.delayed}
+        for lk in self.links:
+            lk.direct = lk.kind == "actuator" and not lk.lossy and not lk.delayed \
+                and lk.src_inst not in delayed_sensor and sc.ordering == "gauss-seidel"
+        for inst in insts.values():
+            inst.sensors = [lk for lk in self.links if lk.dst_inst == inst.name
+                            and (lk.kind != "actuator" or lk.direct)]
+            inst.commands = [lk for lk in self.links if lk.src_inst == inst.name
+                             and lk.kind == "actuator" and not lk.direct]
+            inst.actuator_links = [lk for lk in self.links if lk.dst_inst == inst.name
+                                   and lk.kind == "actuator" and not lk.direct]
+            direct = {lk.conn.dst.split(".", 1)[1] for lk in self.links
+                      if lk.dst_inst == inst.name and lk.direct}
+            inst.inputs += [v for v in inst.actuated if v in direct]
+            inst.held = [(slot[f"{inst.name}.{v}"], slot[f"held:{inst.name}.{v}"]) for v in inst.actuated]
+            inst.held_direct = [pair for v, pair in zip(inst.actuated, inst.held) if v in direct]
+        self.flag_of_error: dict[str, str] = {}
+        for lk in self.links:
+            if lk.kind == "sensor" and lk.link is not None:
                 for e in sc.metrics.model_error:
-                    if e.split(".", 1)[0] == ctrl:
-                        self.flag_of_error[e] = f"{c.dst}.lost"
-        self.columns = list(dict.fromkeys(cols))
-        self.col_index = {c: i for i, c in enumerate(self.columns)}
+                    if e.split(".", 1)[0] == lk.dst_inst:
+                        self.flag_of_error[e] = f"{lk.conn.dst}.lost"
         self.n_lost = {"sensor": 0, "actuator": 0}
 
+    def _compile_io(self, system: System) -> None:
+        """Value references and slots of every batched FMI get/set (after instantiation)."""
+        slot = self.slot
+        for inst in self.insts.values():
+            inst.slave = system.slaves[inst.name]
+            s = inst.slave
+            getters = {"Real": s._slave.getReal, "Integer": s._slave.getInteger,
+                       "Boolean": s._slave.getBoolean}
+            setters = {"Real": s._slave.setReal, "Integer": s._slave.setInteger,
+                       "Boolean": s._slave.setBoolean}
+            inst.reads, inst.writes = [], []
+            for names, out, table in ((inst.outputs, inst.reads, getters), (inst.inputs, inst.writes, setters)):
+                by_type: dict[str, tuple[list, list]] = {}
+                for n in names:
+                    v = s.fmu.variables[n]
+                    vrs, slots = by_type.setdefault(v.type, ([], []))
+                    vrs.append(v.value_reference)
+                    slots.append(slot[f"{inst.name}.{n}"])
+                for typ, (vrs, slots) in by_type.items():
+                    if typ not in table:
+                        raise ScenarioError(self.scenario.file, f"instances.{inst.name}",
+                                            f"variables of type {typ} cannot be exchanged ({names[0]})")
+                    out.append((table[typ], vrs, slots, typ))
+            inst.do_step = s._slave.doStep
+            flag = inst.spec.substep_flag
+            inst.flag_vr = [s.fmu.variables[flag].value_reference] if flag else None
+            inst.set_boolean = s._slave.setBoolean
+            inst.setters = setters
+
     # .................................................................. helpers
-    def _read(self, inst: _Instance, t: float, values: dict) -> None:
-        slave = inst.slave
-        for typ, (vrs, _) in inst.read_port.by_type.items():
-            got = {"Real": slave.get_real, "Integer": slave.get_integer,
-                   "Boolean": slave.get_boolean}[typ](vrs)
-            for n, x in zip(inst.read_names[typ], got):
-                if typ == "Real" and not math.isfinite(x):
-                    raise NonFiniteOutput(inst.name, f"output {n} = {x!r}", t, None,
-                                          detail="a non-finite value")
-                values[f"{inst.name}.{n}"] = x
+    def _read(self, inst: _Instance, t: float) -> None:
+        vals = self.vals
+        for getter, vrs, slots, typ in inst.reads:
+            got = getter(vrs)
+            if typ == "Real":
+                for n, x in zip(slots, got):
+                    if x - x != 0.0:                      # nan or +-inf
+                        name = next(k for k, v in self.slot.items() if v == n)
+                        raise NonFiniteOutput(inst.name, f"output {name} = {x!r}", t, None,
+                                              detail="a non-finite value")
+                    vals[n] = x
+            elif typ == "Boolean":
+                for n, x in zip(slots, got):
+                    vals[n] = 1 if x else 0
+            else:
+                for n, x in zip(slots, got):
+                    vals[n] = x
 
-    def _write_inputs(self, inst: _Instance, values: dict) -> None:
-        slave = inst.slave
-        for typ, (vrs, pos) in inst.write_port.by_type.items():
-            vals = [values[inst.write_keys[p]] for p in pos]
-            {"Real": slave.set_real, "Integer": slave.set_integer,
-             "Boolean": slave.set_boolean}[typ](vrs, vals)
+    def _write(self, inst: _Instance) -> None:
+        vals = self.vals
+        for setter, vrs, slots, _ in inst.writes:
+            setter(vrs, [vals[n] for n in slots])
 
-    def _apply_arrivals(self, inst: _Instance, until: float, values: dict, row: dict) -> None:
-        q = inst.queue
-        changed = {}
-        while q and q[0][0] <= until:
-            _, _, var, value, sent = heapq.heappop(q)
-            if sent >= inst.last_send.get(var, -math.inf):    # never apply an older command
-                inst.last_send[var] = sent
-                changed[var] = value
-        if changed:
-            names = list(changed)
-            inst.slave.set({n: changed[n] for n in names})
-            for n in names:
-                values[f"{inst.name}.{n}"] = changed[n]
-
-    def _step_plant(self, inst: _Instance, t: float, h: float, values: dict, row: dict) -> None:
-        end = t + h
-        self._apply_arrivals(inst, t + MIN_SUBSTEP_S, values, row)
-        for var in inst.actuated:                       # the command held at t_k
-            row[f"{inst.name}.{var}"] = values.get(f"{inst.name}.{var}", 0.0)
-        flag = inst.spec.substep_flag
-        t_cur = t
-        while inst.queue and inst.queue[0][0] < end - MIN_SUBSTEP_S:
-            arrival = inst.queue[0][0]
-            if arrival - t_cur >= MIN_SUBSTEP_S:
-                if flag:
-                    inst.slave.set({flag: False})
-                inst.slave.do_step(t_cur, arrival - t_cur)
-                t_cur = arrival
-            self._apply_arrivals(inst, arrival, values, row)
-        if flag and t_cur > t:
-            inst.slave.set({flag: True})
-        inst.slave.do_step(t_cur, end - t_cur)
-
-    def _send_commands(self, ctrl: _Instance, t: float, values: dict, row: dict) -> None:
-        for c, link in self.links:
-            if c.link != "actuator" or c.src.split(".", 1)[0] != ctrl.name:
+    def _sense(self, inst: _Instance, t: float, vals: list) -> None:
+        """Deliver the sensor (and ideal) connections of ``inst`` for the step at t."""
+        inst.sensor_delay = 0.0
+        for lk in inst.sensors:
+            if lk.direct:
+                vals[lk.dst] = vals[lk.src]
                 continue
-            dst_name, dst_var = c.dst.split(".", 1)
-            dst = self.insts[dst_name]
-            lost = link.loss.lost(t)
-            row[f"{c.dst}.lost"] = lost
+            if not lk.lossy:
+                vals[lk.dst] = vals[lk.src]
+                lost = False
+            else:
+                lost = lk.link.loss.lost(t)
+                vals[lk.lost] = 1 if lost else 0
+                if lost:
+                    self.n_lost["sensor"] += 1
+                else:
+                    vals[lk.dst] = vals[lk.src]
+            if lk.lost is not None and not lk.lossy:
+                vals[lk.lost] = 0
+            if lk.delayed and not lost:
+                d = lk.link.delay()
+                vals[lk.delay] = d
+                if d > inst.sensor_delay:
+                    inst.sensor_delay = d
+            if lk.valid is not None:
+                vals[lk.valid] = 0 if lost else 1
+
+    def _send_commands(self, ctrl: _Instance, t: float, vals: list) -> None:
+        for lk in ctrl.commands:
+            dst = self.insts[lk.dst_inst]
+            lost = lk.link.loss.lost(t) if lk.lossy else False
+            vals[lk.lost] = 1 if lost else 0
             if lost:
                 self.n_lost["actuator"] += 1
-                row[f"{c.dst}.delay"] = 0.0
+                vals[lk.delay] = 0.0
                 continue
-            delay = ctrl.sensor_delay + link.delay()
-            row[f"{c.dst}.delay"] = delay
+            delay = ctrl.sensor_delay + (lk.link.delay() if lk.delayed else 0.0)
+            vals[lk.delay] = delay
             self._seq += 1
-            heapq.heappush(dst.queue, (t + delay, self._seq, dst_var, values[c.src], t))
+            heapq.heappush(dst.queue, (t + delay, self._seq, lk.dst, vals[lk.src], t, lk.vr, lk.type))
 
-    def _sense(self, inst: _Instance, t: float, values: dict, row: dict) -> None:
-        """Deliver connection values and signals to ``inst`` for the step at t."""
-        inst.sensor_delay = 0.0
-        for c, link in self.links:
-            if c.dst.split(".", 1)[0] != inst.name or c.link == "actuator":
-                continue
-            if link is None:
-                values[c.dst] = values[c.src]
-                continue
-            lost = link.loss.lost(t)
-            row[f"{c.dst}.lost"] = lost
-            if lost:
-                self.n_lost["sensor"] += 1
-            else:
-                values[c.dst] = values[c.src]
-                if has_delay(link.spec):
-                    d = link.delay()
-                    row[f"{c.dst}.delay"] = d
-                    inst.sensor_delay = max(inst.sensor_delay, d)
-            if c.valid:
-                values[c.valid] = not lost
+    def _apply_arrivals(self, inst: _Instance, until: float) -> None:
+        q, vals = inst.queue, self.vals
+        while q and q[0][0] <= until:
+            _, _, dst, value, sent, vr, typ = heapq.heappop(q)
+            if sent >= inst.last_send.get(dst, -math.inf):    # never apply an older command
+                inst.last_send[dst] = sent
+                vals[dst] = value
+                inst.setters[typ]([vr], [value])
+
+    def _step_plant(self, inst: _Instance, t: float, h: float) -> None:
+        end = t + h
+        vals = self.vals
+        self._apply_arrivals(inst, t + MIN_SUBSTEP_S)
+        for src, held in inst.held:                     # the command held at t_k
+            vals[held] = vals[src]
+        flag = inst.flag_vr
+        t_cur = t
+        q = inst.queue
+        while q and q[0][0] < end - MIN_SUBSTEP_S:
+            arrival = q[0][0]
+            if arrival - t_cur >= MIN_SUBSTEP_S:
+                if flag:
+                    inst.set_boolean(flag, [False])
+                self._do_step(inst, t_cur, arrival - t_cur)
+                t_cur = arrival
+            self._apply_arrivals(inst, arrival)
+        if flag and t_cur > t:
+            inst.set_boolean(flag, [True])
+        self._do_step(inst, t_cur, end - t_cur)
+
+    def _do_step(self, inst: _Instance, t: float, h: float) -> None:
+        """doStep; a plant that discards a step (without an error in its log) is retried from
+        its last successful time with halved steps, up to ``max_discard_retries`` halvings."""
+        try:
+            inst.do_step(t, h)
+            return
+        except FMICallException as exc:
+            if exc.status != 2 or inst.controller or inst.slave.errors_since(self._log_mark(inst)):
+                raise
+        end = t + h
+        t_cur, step = self._last_successful(inst, t), h / 2
+        for _ in range(self.max_discard_retries):
+            try:
+                while t_cur < end - MIN_SUBSTEP_S:
+                    dt = min(step, end - t_cur)
+                    inst.do_step(t_cur, dt)
+                    t_cur += dt
+                self.n_discard_retries += 1
+                return
+            except FMICallException as exc:
+                if exc.status != 2 or inst.slave.errors_since(self._log_mark(inst)):
+                    raise
+                t_cur, step = self._last_successful(inst, t_cur), step / 2
+        raise FMUError(inst.name, "fmi2DoStep", t_cur, 2,
+                       [f"discarded doStep at t = {t_cur:.9g} s after {self.max_discard_retries} retries"
+                        f" with halved steps (down to {step * 2:.3g} s)"]
+                       + [r.message for r in inst.slave.since(self._log_mark(inst))][-3:]) from None
+
+    def _log_mark(self, inst: _Instance) -> int:
+        return getattr(inst, "log_mark", 0)
+
+    def _last_successful(self, inst: _Instance, default: float) -> float:
+        try:
+            return float(inst.slave._slave.getRealStatus(2))       # fmi2LastSuccessfulTime
+        except Exception:
+            return default
 
     # .................................................................. run
     def run(self) -> RunResult:
         sc = self.scenario
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        for stale in ("results.csv", "metrics.json"):
-            (self.out_dir / stale).unlink(missing_ok=True)
-        write_json(self.out_dir / "scenario.json", {"file": str(sc.file), **sc.raw})
         wall0 = time.perf_counter()
         system = System(sc, self.fmu_dir, fmu_loader=self.fmu_loader, build=self.build)
         status, error, where = "ok", None, None
         recorder = metrics = None
         try:
             self._build_loop(system)
-            t0 = float(self.times[0])
-            system.instantiate(t0)
-            for inst in self.insts.values():
-                inst.slave = system.slaves[inst.name]
-                inst.read_names = {}
-                inst.read_port = _Port(inst.slave, inst.outputs)
-                for typ, (_, pos) in inst.read_port.by_type.items():
-                    inst.read_names[typ] = [inst.outputs[p] for p in pos]
-                inst.write_keys = [f"{inst.name}.{v}" for v in inst.inputs]
-                inst.write_port = _Port(inst.slave, inst.inputs)
+            system.instantiate(float(self.times[0]))
+            self._compile_io(system)
+        except FMUError as exc:     # a parameter out of range, a failing instantiation: no run
+            system.close()
+            raise ScenarioError(sc.file, "instances", f"set-up failed: {exc}") from None
+        except BaseException:
+            system.close()
+            raise
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            for stale in ("results.csv", "metrics.json"):
+                (self.out_dir / stale).unlink(missing_ok=True)
+            write_json(self.out_dir / "scenario.json", {"file": str(sc.file), **sc.raw})
             recorder = Recorder(self.out_dir / "results.csv", self.columns, flush_every=self.flush_every)
             metrics = MetricsAccumulator(self.columns, sc.metrics, valid_flag_of=self.flag_of_error)
-            where = self._loop(system, recorder, metrics, wall0)
+            loop0 = time.perf_counter()
+            watchdog = self._watchdog(recorder, wall0)
+            try:
+                where = self._loop(recorder, metrics, wall0)
+            finally:
+                self.loop_wall_s = time.perf_counter() - loop0
+                if watchdog is not None:
+                    watchdog.cancel()
         except FMUError as exc:
             status, error = "failed", str(exc)
             where = exc.time
@@ -445,10 +585,12 @@ class Master:
             system.close()
         result = metrics.result() if metrics is not None else {}
         result.update({
-            "n_lost": sum(self.n_lost.values()) if hasattr(self, "n_lost") else 0,
-            "n_lost_sensor": self.n_lost["sensor"] if hasattr(self, "n_lost") else 0,
-            "n_lost_actuator": self.n_lost["actuator"] if hasattr(self, "n_lost") else 0,
+            "n_lost": sum(self.n_lost.values()),
+            "n_lost_sensor": self.n_lost["sensor"],
+            "n_lost_actuator": self.n_lost["actuator"],
+            "n_discard_retries": self.n_discard_retries,
             "wall_time_s": time.perf_counter() - wall0,
+            "loop_wall_s": getattr(self, "loop_wall_s", None),
             "status": status,
             "scenario": sc.name,
             "seed": sc.seed,
@@ -462,76 +604,126 @@ class Master:
             plot_run(self.out_dir, sc, self.columns)
         return RunResult(status, self.out_dir, result, error, system.rebuilt)
 
-    def _loop(self, system: System, recorder: Recorder, metrics: MetricsAccumulator, wall0: float):
+    def _watchdog(self, recorder: Recorder, wall0: float):
+        if not (self.hard_timeout and self.max_wall_time):
+            return None
+        import os
+        import threading
+
+        def fire():
+            try:
+                t = getattr(self, "_t", None)
+                recorder.close()
+                write_json(self.out_dir / "metrics.json", {
+                    "status": "timeout", "n_steps": recorder.n_rows, "stopped_at_s": t,
+                    "wall_time_s": time.perf_counter() - wall0, "scenario": self.scenario.name,
+                    "error": f"wall-clock limit of {self.max_wall_time:g} s: an FMU call at t = {t} s"
+                             f" did not return within {self.hard_grace_s:g} s more; process stopped"})
+                print(f"emc-cosim: run stopped: wall-clock limit of {self.max_wall_time:g} s, an FMU call"
+                      f" at t = {t} s did not return; the results up to there are in"
+                      f" {self.out_dir}/results.csv", file=__import__("sys").stderr, flush=True)
+            finally:
+                os._exit(124)
+
+        timer = threading.Timer(self.max_wall_time + self.hard_grace_s - (time.perf_counter() - wall0), fire)
+        timer.daemon = True
+        timer.start()
+        return timer
+
+    def _loop(self, recorder: Recorder, metrics: MetricsAccumulator, wall0: float):
         times = self.times
         insts = list(self.insts.values())
         controllers = [i for i in insts if i.controller]
         plants = [i for i in insts if not i.controller]
         jacobi = self.scenario.ordering == "jacobi"
-        values: dict = {}
+        vals, slot = self.vals, self.slot
+        system_vars = {}
         for inst in insts:
-            self._read(inst, float(times[0]), values)
-            for key in inst.write_keys + [f"{inst.name}.{v}" for v in inst.actuated]:
-                var = system.variable(key)
-                default = {"Boolean": False, "Integer": 0}.get(var.type, 0.0)
-                values.setdefault(key, default if var.start is None else var.start)
+            for n in inst.inputs + inst.actuated:
+                var = inst.slave.fmu.variables[n]
+                value = var.start if var.start is not None else (0.0 if var.type == "Real" else 0)
+                vals[slot[f"{inst.name}.{n}"]] = int(value) if var.type == "Boolean" else value
+            system_vars[inst.name] = inst
+        for lk in self.links:
+            if getattr(lk, "direct", False):
+                vals[lk.lost] = 0
+                vals[lk.delay] = 0.0
+        t0 = float(times[0])
+        current = None
+        try:
+            for inst in insts:
+                current = inst
+                self._read(inst, t0)
+        except FMICallException as exc:
+            raise current.slave.failure(exc, t0) from None
         self._seq = 0
-        columns = self.columns
         limit = self.max_wall_time
+        pre_slots, post_slots, signals = self.pre_slots, self.post_slots, self.signals
+        add_row, add_metrics = recorder.add, metrics.add
+        read, write, sense, send = self._read, self._write, self._sense, self._send_commands
+        step_plant, do_step = self._step_plant, self._do_step
+        last_flush = time.perf_counter()
         for k in range(len(times) - 1):
             t = float(times[k])
             h = float(times[k + 1]) - t
             self._t = t
-            row = {"time": t, "interval": h}
-            for fn, targets in self.signals:          # reference signals, sampled at t_k
-                for target, value in zip(targets, fn(t)):
-                    values[target] = value
-            for p in plants:                          # plant outputs at t_k
-                for v in p.outputs:
-                    key = f"{p.name}.{v}"
-                    row[key] = values[key]
-            if jacobi:
-                snapshot = dict(values)
-                for inst in insts:
-                    self._sense(inst, t, snapshot, row)
-                    for key in inst.write_keys:
-                        values[key] = snapshot[key]
-                for ctrl in controllers:              # commands of t_{k-1} go out now
-                    self._send_commands(ctrl, t, snapshot, row)
-                for inst in insts:
-                    self._write_inputs(inst, values)
-                    if inst.actuated:
-                        self._step_plant(inst, t, h, values, row)
-                    else:
-                        inst.slave.do_step(t, h)
-                for inst in insts:
-                    self._read(inst, t + h, values)
-            else:
-                for ctrl in controllers:
-                    self._sense(ctrl, t, values, row)
-                    self._write_inputs(ctrl, values)
-                    ctrl.slave.do_step(t, h)
-                    self._read(ctrl, t + h, values)
-                    self._send_commands(ctrl, t, values, row)
-                for p in plants:
-                    self._sense(p, t, values, row)
-                    self._write_inputs(p, values)
-                    if p.actuated:
-                        self._step_plant(p, t, h, values, row)
-                    else:
-                        p.slave.do_step(t, h)
-                    self._read(p, t + h, values)
-            for ctrl in controllers:                  # controller outputs computed at t_k
-                for v in ctrl.outputs:
-                    key = f"{ctrl.name}.{v}"
-                    row[key] = values[key]
-            for inst in insts:
-                for key in inst.write_keys:
-                    row.setdefault(key, values[key])
-            out = [row.get(c, 0.0) for c in columns]
-            recorder.add(out)
-            metrics.add(out)
-            if limit is not None and time.perf_counter() - wall0 > limit:
+            for fn, slots in signals:                   # reference signals, sampled at t_k
+                for n, value in zip(slots, fn(t)):
+                    vals[n] = value
+            row = [t, h]
+            row += [vals[n] for n in pre_slots]         # plant outputs at t_k
+            try:
+                if jacobi:
+                    snapshot = list(vals)
+                    for inst in insts:
+                        current = inst
+                        sense(inst, t, snapshot)
+                    for inst in controllers:            # commands of t_{k-1} go out now
+                        current = inst
+                        send(inst, t, snapshot)
+                    vals[:] = snapshot
+                    for inst in insts:
+                        current = inst
+                        inst.log_mark = inst.slave.n_logged
+                        write(inst)
+                        if inst.actuator_links:
+                            step_plant(inst, t, h)
+                        else:
+                            do_step(inst, t, h)
+                    for inst in insts:
+                        current = inst
+                        read(inst, t + h)
+                else:
+                    for inst in controllers:
+                        current = inst
+                        inst.log_mark = inst.slave.n_logged
+                        sense(inst, t, vals)
+                        write(inst)
+                        inst.do_step(t, h)
+                        read(inst, t + h)
+                        send(inst, t, vals)
+                    for inst in plants:
+                        current = inst
+                        inst.log_mark = inst.slave.n_logged
+                        sense(inst, t, vals)
+                        write(inst)
+                        for src, held in inst.held_direct:
+                            vals[held] = vals[src]
+                        if inst.actuator_links:
+                            step_plant(inst, t, h)
+                        else:
+                            do_step(inst, t, h)
+                        read(inst, t + h)
+            except FMICallException as exc:
+                raise current.slave.failure(exc, t, getattr(current, 'log_mark', None)) from None
+            row += [vals[n] for n in post_slots]
+            add_row(row)
+            add_metrics(row)
+            now = time.perf_counter()
+            if now - last_flush > 1.0:                  # at most a second of rows in memory
+                recorder.flush()
+                last_flush = now
+            if limit is not None and now - wall0 > limit:
                 raise _Timeout(f"wall-clock limit of {limit:g} s reached at t = {t + h:.6g} s", t + h)
         return float(times[-1])
 

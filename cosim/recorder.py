@@ -1,7 +1,9 @@
 """Streaming results: one CSV row per communication point, written as the run goes.
 
-Rows are buffered and flushed every ``flush_every`` rows (and on close), so memory stays flat
-for any run length and a run that fails leaves every row before the failure on disk.
+Rows are buffered and flushed every ``flush_every`` rows (and on close; the master also flushes
+at least every second), so memory stays flat for any run length and a run that fails leaves
+every row before the failure on disk. Rows hold floats and ints (Booleans as 0/1); floats are
+written with ``repr``, so they read back bit for bit.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ class Recorder:
 
     def flush(self) -> None:
         if self._buffer:
-            self._writer.writerows([[_fmt(x) for x in row] for row in self._buffer])
+            self._writer.writerows(self._buffer)
             self._buffer.clear()
         self._file.flush()
 
@@ -47,14 +49,6 @@ class Recorder:
 
     def __exit__(self, *exc):
         self.close()
-
-
-def _fmt(x) -> str:
-    if isinstance(x, bool):
-        return "1" if x else "0"
-    if isinstance(x, int):
-        return str(x)
-    return repr(float(x))
 
 
 def write_json(path: Path, data: dict) -> None:

@@ -35,7 +35,7 @@ class FixedTiming:
     def points(self, duration: float) -> np.ndarray:
         """Communication points 0 = t_0 < ... < t_N = duration (the last one clipped)."""
         duration = _positive("duration", duration)
-        n = math.ceil(duration / self.step - 1e-9)
+        n = max(1, math.ceil(duration / self.step - 1e-9))
         t = np.arange(n + 1, dtype=float) * self.step
         t[-1] = duration
         return t
@@ -62,7 +62,8 @@ class UniformTiming:
         h = rng.uniform(self.min, self.max, size=n_guess) if self.max > self.min \
             else np.full(n_guess, self.min)
         t = np.concatenate(([0.0], np.cumsum(h)))
-        n = int(np.searchsorted(t, duration, side="left"))
+        # a point within rounding of the duration is the end (no sliver of an interval after it)
+        n = max(1, int(np.searchsorted(t, duration - 1e-9 * self.max, side="left")))
         t = t[: n + 1].copy()
         t[-1] = duration
         return t
@@ -81,16 +82,18 @@ class ReplayTiming:
         path = self.file
         try:
             with open(path) as f:
-                lines = [ln.strip() for ln in f if ln.strip() and not ln.lstrip().startswith("#")]
+                lines = [(n, ln.strip()) for n, ln in enumerate(f, start=1)
+                         if ln.strip() and not ln.lstrip().startswith("#")]
         except OSError as exc:
             raise TimingError(f"timing.file = {path!r}: cannot be read ({exc.strerror})") from None
-        values = []
-        for n, line in enumerate(lines, start=1):
-            cells = [c.strip() for c in line.replace(",", " ").split()]
+        values, rows = [], []
+        for k, (n, line) in enumerate(lines):
+            cells = [c.strip() for c in (line.split(",") if "," in line else line.split())]
             try:
                 values.append(float(cells[self.column]))
+                rows.append(n)
             except (IndexError, ValueError):
-                if n == 1 and not values:
+                if k == 0:
                     continue                            # a header
                 raise TimingError(f"timing.file = {path!r}: row {n}: expected a time in column"
                                   f" {self.column}, got {line!r}") from None
@@ -99,13 +102,13 @@ class ReplayTiming:
             raise TimingError(f"timing.file = {path!r}: expected at least two sample times,"
                               f" got {len(t)}")
         if not np.all(np.isfinite(t)):
-            raise TimingError(f"timing.file = {path!r}: row {int(np.argmin(np.isfinite(t))) + 1}"
+            raise TimingError(f"timing.file = {path!r}: row {rows[int(np.argmin(np.isfinite(t)))]}"
                               " is not a finite time")
         bad = np.nonzero(np.diff(t) <= 0)[0]
         if len(bad):
             i = int(bad[0])
-            raise TimingError(f"timing.file = {path!r}: times must increase strictly; {t[i + 1]!r}"
-                              f" follows {t[i]!r}")
+            raise TimingError(f"timing.file = {path!r}: times must increase strictly; {float(t[i + 1])!r}"
+                              f" follows {float(t[i])!r}")
         return t
 
     def points(self, duration: float) -> np.ndarray:
@@ -113,7 +116,7 @@ class ReplayTiming:
         duration = _positive("duration", duration)
         t = self.load()
         end = t[0] + duration
-        t = t[t <= end + 1e-12 * max(1.0, abs(end))]
+        t = t[t <= end + 4 * math.ulp(end)]           # rounding of first + duration only
         if len(t) < 2:
             raise TimingError(f"timing.file = {self.file!r}: no interval within duration {duration} s")
         return t

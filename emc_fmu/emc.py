@@ -37,6 +37,7 @@ from .discretize import (
     tracking_pi_gains,
 )
 from .errors import (
+    ModelError,
     ParameterError,
     TimingError,
     require_finite,
@@ -198,17 +199,27 @@ class EMCController:
         return self.u
 
     def _propagate(self, g: _Gains) -> None:
-        """Advance model, reference and integral over the elapsed interval of ``g``."""
+        """Advance model, reference and integral over the elapsed interval of ``g``; refuse
+        (changing nothing) if the internal model has diverged to non-finite values."""
         m = g.model
         k1, k2, k3 = g.observer
         e = self.e_m
         w, d1, d2 = self.omega_m, self.x_d1, self.x_d2
-        self.omega_m = m.a * w + m.h1 * d1 + m.h2 * d2 + m.b * self.u + k1 * e
-        self.x_d1 = d1 + m.ts * d2 + k2 * e
-        self.x_d2 = d2 + k3 * e
+        omega_m = m.a * w + m.h1 * d1 + m.h2 * d2 + m.b * self.u + k1 * e
+        x_d1 = d1 + m.ts * d2 + k2 * e
+        x_d2 = d2 + k3 * e
+        increment = g.k_i * self.e_bar
+        v = self.v + increment
+        if not all(math.isfinite(x) for x in (omega_m, x_d1, x_d2, v)):
+            hint = ""
+            if self.params.discretization == EULER and m.ts > 2.0 * self.params.tau_m_s:
+                hint = (f"; forward Euler is unstable for intervals > 2 tau_m = {2 * self.params.tau_m_s:.4g} s:"
+                        " use the exact discretisation or a larger design tau_m")
+            raise ModelError(f"internal model diverged: omega_m = {omega_m!r}, x_d1 = {x_d1!r} after an"
+                             f" interval of {m.ts!r} s{hint}")
+        self.omega_m, self.x_d1, self.x_d2 = omega_m, x_d1, x_d2
         lam = 1.0 + math.expm1(self.params.mu_r * m.ts)
         self.y_bar = lam * self.y_bar + (1.0 - lam) * self.r_last
-        increment = g.k_i * self.e_bar
         winding = (self.saturated > 0 and increment > 0.0) or (self.saturated < 0 and increment < 0.0)
         if not winding:
-            self.v += increment
+            self.v = v

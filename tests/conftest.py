@@ -26,3 +26,12 @@ def faulty_fmu(tmp_path_factory):
     subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(out)],
                    check=True, capture_output=True)
     return out / "FaultyPlant.fmu"
+
+
+@pytest.fixture(scope="session")
+def error_plant(tmp_path_factory):
+    """tests/fmus/c/errorplant.c compiled into ErrorPlant.fmu (a C FMU: real fmi2Error, Discard
+    with fmi2LastSuccessfulTime, a GUID check)."""
+    from tests.fmus.c.build import build_error_plant
+
+    return build_error_plant(tmp_path_factory.mktemp("errorplant"))

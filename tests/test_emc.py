@@ -11,7 +11,7 @@ from cosim.timing import UniformTiming
 from emc_fmu import DCMotor, EMCController, EMCParams, MotorParams
 from emc_fmu import constants as c
 from emc_fmu.discretize import EULER, EXACT
-from emc_fmu.errors import InputError, ParameterError, TimingError
+from emc_fmu.errors import InputError, ModelError, ParameterError, TimingError
 
 
 def run(params=EMCParams(), *, seed=1, duration=10.0, reference=PAPER_PROFILE, t_max=0.03,
@@ -157,3 +157,13 @@ def test_bad_inputs_are_named_and_change_nothing(call, error, word):
 def test_bad_parameters_are_named(kwargs, word):
     with pytest.raises((ParameterError, TimingError), match=word):
         EMCParams(**kwargs)
+
+
+def test_a_diverged_internal_model_is_a_clear_error_not_nan():
+    ctrl = EMCController()
+    ctrl.update(0.0, 0.0, 6.0)
+    ctrl.omega_m = 1e308                         # as after many unstable Euler steps
+    ctrl.u = 12.0
+    with pytest.raises(ModelError, match=r"internal model diverged: omega_m = -?inf.*forward Euler is unstable"):
+        ctrl.update(10.0, 0.0, 6.0)
+    assert ctrl.omega_m == 1e308 and ctrl.t_last == 0.0          # nothing changed
