@@ -80,6 +80,70 @@ def floor_loop(fmu_dir: Path, times: np.ndarray) -> float:
         motor_f.close()
 
 
+def raw_floor_loop(fmu_dir: Path, times: np.ndarray) -> float:
+    """The same loop through cosim.fmu's ctypes fast path (what the master uses)."""
+    ctrl_f, motor_f = FMUFile(fmu_dir / "EMCController.fmu"), FMUFile(fmu_dir / "DCMotor.fmu")
+    ctrl, motor = Slave(ctrl_f, "ctrl"), Slave(motor_f, "motor")
+    try:
+        for s in (ctrl, motor):
+            s.setup(0.0)
+            s.enter_initialization()
+            s.exit_initialization()
+        cv, mv = ctrl_f.variables, motor_f.variables
+        c_set = ctrl.raw_setter("Real", [cv["y"].value_reference, cv["r"].value_reference])
+        c_step, c_get = ctrl.raw_do_step(), ctrl.raw_getter("Real", [cv["u"].value_reference])
+        m_set = motor.raw_setter("Real", [mv["V"].value_reference])
+        m_step, m_get = motor.raw_do_step(), motor.raw_getter("Real", [mv["omega_meas"].value_reference])
+        y = 0.0
+        start = time.perf_counter()
+        for k in range(len(times) - 1):
+            t = float(times[k])
+            h = float(times[k + 1]) - t
+            c_set([y, PAPER_PROFILE(t)])
+            c_step(t, h)
+            m_set([c_get()[0]])
+            m_step(t, h)
+            y = m_get()[0]
+        return time.perf_counter() - start
+    finally:
+        ctrl.free()
+        motor.free()
+        ctrl_f.close()
+        motor_f.close()
+
+
+STUB_CHILD = """
+import json, sys, tempfile
+from ctypes import c_double, c_int
+from cosim import fmu as F
+from cosim.master import Master
+from cosim.scenario import load
+
+def getter(self, typ, vrs):
+    buf = ((c_double if typ == "Real" else c_int) * len(vrs))(*([0.123456789012345] * len(vrs)))
+    return lambda: buf
+
+F.Slave.raw_getter = getter
+F.Slave.raw_setter = lambda self, typ, vrs: (lambda values: None)
+F.Slave.raw_do_step = lambda self: (lambda t, h: None)
+sc = load("motor_emc", [f"duration={sys.argv[1]}", "output.record=[]"])
+best = 1e9
+for _ in range(3):
+    with tempfile.TemporaryDirectory() as d:
+        m = Master(sc, d, plots=False)
+        m.run()
+        best = min(best, m.loop_wall_s / (len(m.times) - 1))
+print(json.dumps(best))
+"""
+
+
+def master_own_work(duration: float) -> float:
+    """The master's loop with every FMI call replaced by a no-op (in a child process)."""
+    run = subprocess.run([sys.executable, "-c", STUB_CHILD, str(duration)], capture_output=True,
+                         text=True, check=True)
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
 def plain_loop(times: np.ndarray) -> float:
     start = time.perf_counter()
     closed_loop(EMCController(), DCMotor(), times, PAPER_PROFILE)
@@ -136,16 +200,18 @@ def main() -> int:
     duration = args.steps * 0.02
     work = Path(tempfile.mkdtemp(prefix="bench_step_"))
     sc = load("motor_emc", [f"duration={duration}", "output.record=[]"])
-    rows = {"master": [], "floor": [], "plain": []}
+    rows = {"master": [], "floor": [], "raw": [], "plain": []}
     loop_metrics = None
-    for _ in range(args.repeat):
+    for _ in range(args.repeat):                 # interleaved, best of each: the VM is noisy
         loop_metrics = master_run(sc, work / "m")
         rows["master"].append(loop_metrics["loop_wall_s"] / loop_metrics["n_steps"])
         times = np.loadtxt(work / "m" / "results.csv", delimiter=",", skiprows=1, usecols=(0, 1))
         t_all = np.append(times[:, 0], times[-1, 0] + times[-1, 1])
         rows["floor"].append(floor_loop(fmu_dir, t_all) / (len(t_all) - 1))
+        rows["raw"].append(raw_floor_loop(fmu_dir, t_all) / (len(t_all) - 1))
         rows["plain"].append(plain_loop(t_all) / (len(t_all) - 1))
     best = {k: min(v) for k, v in rows.items()}
+    own = master_own_work(duration)
     n = loop_metrics["n_steps"]
     sim_per_step = duration / n
 
@@ -153,12 +219,13 @@ def main() -> int:
     for pairs in (1, 2, 4, 8):
         data = pairs_scenario(pairs, 40.0, 0.02)
         scp = validate(data, work / f"pairs{pairs}.toml")
-        m = master_run(scp, work / f"p{pairs}")
-        scaling.append((pairs, m["loop_wall_s"] / m["n_steps"]))
+        best_pairs = min(master_run(scp, work / f"p{pairs}")["loop_wall_s"] for _ in range(3))
+        scaling.append((pairs, best_pairs / master_run(scp, work / f"p{pairs}")["n_steps"]))
     length = []
     for dur in (20.0, 40.0, 80.0, 160.0):
-        m = master_run(load("motor_emc", [f"duration={dur}", "output.record=[]"]), work / f"l{dur}")
-        length.append((dur, m["n_steps"], m["loop_wall_s"]))
+        scl = load("motor_emc", [f"duration={dur}", "output.record=[]"])
+        runs = [master_run(scl, work / f"l{dur}") for _ in range(3)]
+        length.append((dur, runs[0]["n_steps"], min(r["loop_wall_s"] for r in runs)))
     mem = [peak_memory(s) for s in (10_000, 100_000)]
 
     us = lambda x: f"{x * 1e6:.1f}"   # noqa: E731
@@ -174,23 +241,27 @@ def main() -> int:
     ]
     for key, label in (("master", "master (recording + network model on)"),
                        ("floor", "minimal fmpy FMU2Slave loop (the floor)"),
+                       ("raw", "the same minimal loop through cosim.fmu's ctypes fast path"),
                        ("plain", "plain models in Python, no FMI")):
         x = best[key]
         lines.append(f"| {label} | {us(x)} | {x / best['floor']:.2f} | {1 / x:,.0f} | {sim_per_step / x:,.0f} |")
     lines += [
         "",
-        f"Breakdown of the master's step: FMI calls (the floor) {us(best['floor'])} µs,"
-        f" the master's own work {us(best['master'] - best['floor'])} µs"
-        f" ({(best['master'] - best['floor']) / best['master']:.0%});"
-        f" the FMI boundary costs {us(best['floor'] - best['plain'])} µs per step over the plain models.",
+        f"Breakdown of the master's step: its own work (the same loop with every FMI call a no-op,"
+        f" measured in a child process) {us(own)} µs, so {us(best['master'] - own)} µs"
+        f" ({(best['master'] - own) / best['master']:.0%}) are in FMI calls. fmpy's FMU2Slave"
+        f" wrappers cost {us(best['floor'] - best['raw'])} µs per step over direct ctypes calls; the"
+        f" FMI boundary as a whole costs {us(best['raw'] - best['plain'])} µs per step over the plain"
+        " models (pythonfmu converting every call to and from Python).",
         "",
-        "Instances (EMC + DCMotor pairs, Ts uniform in [10, 30] ms, 40 s):",
+        "Instances (EMC + DCMotor pairs, Ts uniform in [10, 30] ms, 40 s, metrics on every pair;"
+        " best of 3):",
         "",
         "| pairs | µs per step | µs per step and pair |",
         "|---|---|---|",
     ] + [f"| {p} | {us(c)} | {us(c / p)} |" for p, c in scaling] + [
         "",
-        "Run length (motor_emc):",
+        "Run length (motor_emc, best of 3):",
         "",
         "| simulated s | steps | loop wall time (s) | µs per step |",
         "|---|---|---|---|",

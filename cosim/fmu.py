@@ -12,7 +12,7 @@ import shutil
 import tempfile
 import zipfile
 from collections import deque
-from ctypes import byref
+from ctypes import byref, c_double, c_int, c_uint
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -317,6 +317,57 @@ class Slave:
             if setter is None:
                 raise TypeError(f"{self.name}: cannot set {typ} variables")
             setter(vrs, vals)
+
+    # -------------------------------------------------------------- fast path
+    # The master's loop calls the FMI functions through ctypes directly, with argument arrays
+    # allocated once: fmpy's getReal/setReal build new ctypes arrays and lists at every call.
+    # Statuses are checked exactly as fmpy does (worse than fmi2Warning raises
+    # FMICallException); Slave.failure turns that into an FMUError.
+
+    _CTYPES = {"Real": c_double, "Integer": c_int, "Boolean": c_int}
+
+    def raw_getter(self, typ: str, vrs: list[int]):
+        """A function returning a ctypes array with the current values of ``vrs``."""
+        name = f"fmi2Get{typ}"
+        f = self._slave._functions[name]
+        n = len(vrs)
+        vr_arr = (c_uint * n)(*vrs)
+        buf = (self._CTYPES[typ] * n)()
+        comp = self._slave.component
+
+        def get():
+            status = f(comp, vr_arr, n, buf)
+            if status > 1:
+                raise FMICallException(name, status)
+            return buf
+        return get
+
+    def raw_setter(self, typ: str, vrs: list[int]):
+        """A function setting ``vrs`` to a sequence of values."""
+        name = f"fmi2Set{typ}"
+        f = self._slave._functions[name]
+        n = len(vrs)
+        vr_arr = (c_uint * n)(*vrs)
+        buf = (self._CTYPES[typ] * n)()
+        comp = self._slave.component
+
+        def set_(values):
+            buf[:] = values
+            status = f(comp, vr_arr, n, buf)
+            if status > 1:
+                raise FMICallException(name, status)
+        return set_
+
+    def raw_do_step(self):
+        """fmi2DoStep(t, h) with noSetFMUStatePriorToCurrentPoint = true."""
+        f = self._slave._functions["fmi2DoStep"]
+        comp = self._slave.component
+
+        def do_step(t, h):
+            status = f(comp, t, h, 1)
+            if status > 1:
+                raise FMICallException("fmi2DoStep", status)
+        return do_step
 
     # -------------------------------------------------------------- state
     def get_state(self):

@@ -385,12 +385,9 @@ class Master:
         for inst in self.insts.values():
             inst.slave = system.slaves[inst.name]
             s = inst.slave
-            getters = {"Real": s._slave.getReal, "Integer": s._slave.getInteger,
-                       "Boolean": s._slave.getBoolean}
-            setters = {"Real": s._slave.setReal, "Integer": s._slave.setInteger,
-                       "Boolean": s._slave.setBoolean}
             inst.reads, inst.writes = [], []
-            for names, out, table in ((inst.outputs, inst.reads, getters), (inst.inputs, inst.writes, setters)):
+            for names, out, make in ((inst.outputs, inst.reads, s.raw_getter),
+                                     (inst.inputs, inst.writes, s.raw_setter)):
                 by_type: dict[str, tuple[list, list]] = {}
                 for n in names:
                     v = s.fmu.variables[n]
@@ -398,39 +395,42 @@ class Master:
                     vrs.append(v.value_reference)
                     slots.append(slot[f"{inst.name}.{n}"])
                 for typ, (vrs, slots) in by_type.items():
-                    if typ not in table:
+                    if typ not in ("Real", "Integer", "Boolean"):
                         raise ScenarioError(self.scenario.file, f"instances.{inst.name}",
                                             f"variables of type {typ} cannot be exchanged ({names[0]})")
-                    out.append((table[typ], vrs, slots, typ))
-            inst.do_step = s._slave.doStep
+                    out.append([make(typ, vrs), slots, typ, None])   # last: values last set
+            inst.do_step = s.raw_do_step()
             flag = inst.spec.substep_flag
             inst.flag_vr = [s.fmu.variables[flag].value_reference] if flag else None
-            inst.set_boolean = s._slave.setBoolean
-            inst.setters = setters
+            inst.set_boolean = s.set_boolean
+            inst.setters = {"Real": s.set_real, "Integer": s.set_integer, "Boolean": s.set_boolean}
 
     # .................................................................. helpers
     def _read(self, inst: _Instance, t: float) -> None:
         vals = self.vals
-        for getter, vrs, slots, typ in inst.reads:
-            got = getter(vrs)
+        for get, slots, typ, _ in inst.reads:
+            got = get()
             if typ == "Real":
-                for n, x in zip(slots, got):
+                for i, n in enumerate(slots):
+                    x = got[i]
                     if x - x != 0.0:                      # nan or +-inf
                         name = next(k for k, v in self.slot.items() if v == n)
                         raise NonFiniteOutput(inst.name, f"output {name} = {x!r}", t, None,
                                               detail="a non-finite value")
                     vals[n] = x
-            elif typ == "Boolean":
-                for n, x in zip(slots, got):
-                    vals[n] = 1 if x else 0
-            else:
-                for n, x in zip(slots, got):
-                    vals[n] = x
+            else:                                         # Integer, Boolean (0/1)
+                for i, n in enumerate(slots):
+                    vals[n] = got[i]
 
     def _write(self, inst: _Instance) -> None:
+        """Set the inputs whose values changed since they were last set (an FMU keeps its
+        inputs between steps)."""
         vals = self.vals
-        for setter, vrs, slots, _ in inst.writes:
-            setter(vrs, [vals[n] for n in slots])
+        for w in inst.writes:
+            values = [vals[n] for n in w[1]]
+            if values != w[3]:
+                w[0](values)
+                w[3] = values
 
     def _sense(self, inst: _Instance, t: float, vals: list) -> None:
         """Deliver the sensor (and ideal) connections of ``inst`` for the step at t."""

@@ -2,8 +2,8 @@
 
 Rows are buffered and flushed every ``flush_every`` rows (and on close; the master also flushes
 at least every second), so memory stays flat for any run length and a run that fails leaves
-every row before the failure on disk. Rows hold floats and ints (Booleans as 0/1); floats are
-written with ``repr``, so they read back bit for bit.
+every row before the failure on disk. Rows hold floats and ints (Booleans as 0/1), written
+with 17 significant digits (``%.17g``): every double reads back bit for bit.
 """
 
 from __future__ import annotations
@@ -24,18 +24,19 @@ class Recorder:
         self._file = open(self.path, "w", newline="")
         self._writer = csv.writer(self._file)
         self._writer.writerow(self.columns)
-        self._buffer: list[list[float]] = []
+        self._format = ",".join(["%.17g"] * len(self.columns)) + "\n"
+        self._buffer: list[str] = []
         self.n_rows = 0
 
     def add(self, row: list[float]) -> None:
-        self._buffer.append(row)
+        self._buffer.append(self._format % tuple(row))
         self.n_rows += 1
         if len(self._buffer) >= self.flush_every:
             self.flush()
 
     def flush(self) -> None:
         if self._buffer:
-            self._writer.writerows(self._buffer)
+            self._file.writelines(self._buffer)
             self._buffer.clear()
         self._file.flush()
 
