@@ -116,7 +116,10 @@ class ReplayTiming:
         duration = _positive("duration", duration)
         t = self.load()
         end = t[0] + duration
-        t = t[t <= end + 4 * math.ulp(end)]           # rounding of first + duration only
+        # a sample at exactly first + duration is kept despite the rounding of that sum (and of
+        # a duration computed as a difference of file times): a few ulps of the largest term
+        tol = 4.0 * math.ulp(max(abs(float(t[0])), abs(end), duration))
+        t = t[t <= end + tol]
         if len(t) < 2:
             raise TimingError(f"timing.file = {self.file!r}: no interval within duration {duration} s")
         return t
