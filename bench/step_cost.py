@@ -45,71 +45,70 @@ def master_run(scenario, out: Path) -> dict:
     return r.metrics
 
 
-def floor_loop(fmu_dir: Path, times: np.ndarray) -> float:
-    ctrl_f, motor_f = FMUFile(fmu_dir / "EMCController.fmu"), FMUFile(fmu_dir / "DCMotor.fmu")
-    ctrl, motor = Slave(ctrl_f, "ctrl"), Slave(motor_f, "motor")
-    try:
-        for s in (ctrl, motor):
+class _Pair:
+    """EMCController and DCMotor instantiated and initialised, freed on exit."""
+
+    def __init__(self, fmu_dir: Path):
+        self.files = FMUFile(fmu_dir / "EMCController.fmu"), FMUFile(fmu_dir / "DCMotor.fmu")
+        self.ctrl, self.motor = Slave(self.files[0], "ctrl"), Slave(self.files[1], "motor")
+        for s in (self.ctrl, self.motor):
             s.setup(0.0)
             s.enter_initialization()
             s.exit_initialization()
-        cs, ms = ctrl._slave, motor._slave
-        cv, mv = ctrl_f.variables, motor_f.variables
-        y_r = [cv["y"].value_reference, cv["r"].value_reference]
-        valid = [cv["y_valid"].value_reference]
-        u_vr = [cv["u"].value_reference]
-        v_vr = [mv["V"].value_reference]
-        w_vr = [mv["omega_meas"].value_reference]
-        y = 0.0
-        start = time.perf_counter()
-        for k in range(len(times) - 1):
-            t = float(times[k])
-            h = float(times[k + 1]) - t
+        cv, mv = self.files[0].variables, self.files[1].variables
+        self.vr = {n: cv[n].value_reference for n in ("y", "r", "y_valid", "u")}
+        self.vr.update({n: mv[n].value_reference for n in ("V", "omega_meas")})
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.ctrl.free()
+        self.motor.free()
+        for f in self.files:
+            f.close()
+
+
+def _timed(times: np.ndarray, step) -> float:
+    y = 0.0
+    start = time.perf_counter()
+    for k in range(len(times) - 1):
+        t = float(times[k])
+        y = step(t, float(times[k + 1]) - t, y)
+    return time.perf_counter() - start
+
+
+def floor_loop(fmu_dir: Path, times: np.ndarray) -> float:
+    with _Pair(fmu_dir) as p:
+        cs, ms, vr = p.ctrl._slave, p.motor._slave, p.vr
+        y_r, valid, u_vr, v_vr, w_vr = [vr["y"], vr["r"]], [vr["y_valid"]], [vr["u"]], [vr["V"]], [vr["omega_meas"]]
+
+        def step(t, h, y):
             cs.setReal(y_r, [y, PAPER_PROFILE(t)])
             cs.setBoolean(valid, [True])
             cs.doStep(t, h)
-            u = cs.getReal(u_vr)[0]
-            ms.setReal(v_vr, [u])
+            ms.setReal(v_vr, [cs.getReal(u_vr)[0]])
             ms.doStep(t, h)
-            y = ms.getReal(w_vr)[0]
-        return time.perf_counter() - start
-    finally:
-        ctrl.free()
-        motor.free()
-        ctrl_f.close()
-        motor_f.close()
+            return ms.getReal(w_vr)[0]
+        return _timed(times, step)
 
 
 def raw_floor_loop(fmu_dir: Path, times: np.ndarray) -> float:
     """The same loop through cosim.fmu's ctypes fast path (what the master uses)."""
-    ctrl_f, motor_f = FMUFile(fmu_dir / "EMCController.fmu"), FMUFile(fmu_dir / "DCMotor.fmu")
-    ctrl, motor = Slave(ctrl_f, "ctrl"), Slave(motor_f, "motor")
-    try:
-        for s in (ctrl, motor):
-            s.setup(0.0)
-            s.enter_initialization()
-            s.exit_initialization()
-        cv, mv = ctrl_f.variables, motor_f.variables
-        c_set = ctrl.raw_setter("Real", [cv["y"].value_reference, cv["r"].value_reference])
-        c_step, c_get = ctrl.raw_do_step(), ctrl.raw_getter("Real", [cv["u"].value_reference])
-        m_set = motor.raw_setter("Real", [mv["V"].value_reference])
-        m_step, m_get = motor.raw_do_step(), motor.raw_getter("Real", [mv["omega_meas"].value_reference])
-        y = 0.0
-        start = time.perf_counter()
-        for k in range(len(times) - 1):
-            t = float(times[k])
-            h = float(times[k + 1]) - t
+    with _Pair(fmu_dir) as p:
+        vr = p.vr
+        c_set, c_step = p.ctrl.raw_setter("Real", [vr["y"], vr["r"]]), p.ctrl.raw_do_step()
+        c_get = p.ctrl.raw_getter("Real", [vr["u"]])
+        m_set, m_step = p.motor.raw_setter("Real", [vr["V"]]), p.motor.raw_do_step()
+        m_get = p.motor.raw_getter("Real", [vr["omega_meas"]])
+
+        def step(t, h, y):
             c_set([y, PAPER_PROFILE(t)])
             c_step(t, h)
             m_set([c_get()[0]])
             m_step(t, h)
-            y = m_get()[0]
-        return time.perf_counter() - start
-    finally:
-        ctrl.free()
-        motor.free()
-        ctrl_f.close()
-        motor_f.close()
+            return m_get()[0]
+        return _timed(times, step)
 
 
 STUB_CHILD = """

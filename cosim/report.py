@@ -167,6 +167,13 @@ class Report:
     def _figure(self, name: str) -> Path:
         return self.out / "figures" / name
 
+    def _save(self, fig, name: str) -> None:
+        import matplotlib.pyplot as plt
+
+        fig.tight_layout()
+        fig.savefig(self._figure(name), dpi=110)
+        plt.close(fig)
+
     # .................................................................. the run
     def run(self) -> dict:
         from distributed import Client, LocalCluster
@@ -231,9 +238,7 @@ class Report:
         ax.set_title("λ = exp(μ·Ts) of Table I (lines)\nand the controller's closed-loop eigenvalues (markers)",
                      fontsize=10)
         ax.legend(fontsize=7, loc="lower left")
-        fig.tight_layout()
-        fig.savefig(self._figure("stability_polar.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, "stability_polar.png")
 
         fig, ax = plt.subplots(figsize=(7, 4))
         ts = np.linspace(0.005, 0.5, 200)
@@ -250,9 +255,7 @@ class Report:
         ax.set_ylabel("spectral radius of the whole loop")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(self._figure("loop_spectral_radius.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, "loop_spectral_radius.png")
         designed = designed_eigenvalues(np.linspace(0.01, 0.03, 50))
         self.summary.update({
             "max_abs_lambda_10_30ms": float(max(np.max(np.abs(v)) for v in designed.values())),
@@ -326,9 +329,7 @@ class Report:
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, ncol=3)
         np.atleast_1d(axes)[-1].set_xlabel("time (s)")
-        fig.tight_layout()
-        fig.savefig(self._figure("critical_ym.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, "critical_ym.png")
 
         fig, ax = plt.subplots(figsize=(7, 4))
         for design in designs:
@@ -342,9 +343,7 @@ class Report:
         ax.set_ylabel("steady-state RMS e_m (rad/s)")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(self._figure("critical_em.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, "critical_em.png")
 
     # .................................................................. 4 EMC vs PI
     def emc_vs_pi(self) -> None:
@@ -399,9 +398,7 @@ class Report:
         ax.set_title(f"EMC vs PI, Ts ∈ [10, 150] ms{title}", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(self._figure(f"emc_vs_pi_outputs{suffix}.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, f"emc_vs_pi_outputs{suffix}.png")
         fig, ax = plt.subplots(figsize=(9, 3.5))
         for label, (res, ref) in runs.items():
             e = ref - res["motor.omega_meas"]
@@ -410,9 +407,7 @@ class Report:
         ax.set_ylabel("ȳ − y (rad/s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(self._figure(f"emc_vs_pi_error{suffix}.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, f"emc_vs_pi_error{suffix}.png")
         fig, ax = plt.subplots(figsize=(9, 3.5))
         for label, (res, _) in runs.items():
             ax.plot(res["time"], res["ctrl.u_trk"], lw=0.8, label=label)
@@ -420,9 +415,7 @@ class Report:
         ax.set_ylabel("u_trk (V)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(self._figure(f"emc_vs_pi_utrk{suffix}.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, f"emc_vs_pi_utrk{suffix}.png")
 
     # .................................................................. 5 beyond
     def beyond(self) -> None:
@@ -465,9 +458,7 @@ class Report:
         ax.set_title("measurement loss, Ts ∈ [10, 150] ms", fontsize=10)
         ax.grid(alpha=0.3, axis="y")
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(self._figure("loss_rmse.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, "loss_rmse.png")
         fig, ax = plt.subplots(figsize=(7, 4))
         for who in contenders:
             ax.errorbar([d * 1e3 for d in self.cfg.delays], [delay[(d, who)]["mean"] for d in self.cfg.delays],
@@ -476,9 +467,7 @@ class Report:
         ax.set_ylabel("RMSE ȳ − y (rad/s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(self._figure("delay_rmse.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, "delay_rmse.png")
 
         self.pose_stats = {}
         fig, axes = plt.subplots(1, len(self.cfg.paths), figsize=(5 * len(self.cfg.paths), 5), squeeze=False)
@@ -513,9 +502,7 @@ class Report:
             ax.set_title(f"path: {path}", fontsize=10)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
-        fig.tight_layout()
-        fig.savefig(self._figure("robot_paths.png"), dpi=110)
-        plt.close(fig)
+        self._save(fig, "robot_paths.png")
 
     # .................................................................. report.md
     def markdown(self) -> str:
