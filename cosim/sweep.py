@@ -363,6 +363,21 @@ class Sweep:
                                dashboard_address=None, silence_logs=40)
         return Client(cluster), cluster
 
+    @staticmethod
+    def _ship(client, assets: dict[str, bytes]) -> dict:
+        """Send each file to every worker once per client: futures are kept on the client and
+        reused by later sweeps (re-scattering the same keys while the previous futures were
+        being released made dask's replication spin for ever)."""
+        cache = getattr(client, "_emc_cosim_assets", None)
+        if cache is None:
+            cache = {}
+            client._emc_cosim_assets = cache
+        missing = [d for d in assets if d not in cache]
+        if missing:
+            futures = client.scatter([assets[d] for d in missing], broadcast=True, hash=False)
+            cache.update(zip(missing, futures))
+        return cache
+
     def run(self) -> SweepResult:
         start = time.perf_counter()
         done_ids = self._prepare_files()
@@ -379,7 +394,7 @@ class Sweep:
             client, cluster = self._client()
             futures = []
             try:
-                shipped = client.scatter(assets, broadcast=True) if assets else {}
+                shipped = self._ship(client, assets)
                 by_key = {}
                 for spec, point in specs:
                     needed = {d: shipped[d] for d, _ in spec["assets"].values()}
