@@ -28,6 +28,9 @@ from __future__ import annotations
 
 import heapq
 import math
+import os
+import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,20 +79,6 @@ def make_timing(scenario: Scenario, seed: np.random.SeedSequence):
 
 
 # ------------------------------------------------------------------------- the system
-class _Port:
-    """One instance's variables the master sets or reads, with their value references."""
-
-    def __init__(self, slave: Slave, names: list[str]):
-        self.names = names
-        fmu = slave.fmu
-        self.by_type: dict[str, tuple[list[int], list[int]]] = {}
-        for i, n in enumerate(names):
-            v = fmu.variables[n]
-            vrs, pos = self.by_type.setdefault(v.type, ([], []))
-            vrs.append(v.value_reference)
-            pos.append(i)
-
-
 class System:
     """The scenario's FMUs loaded, checked against their model descriptions, instantiated."""
 
@@ -607,8 +596,6 @@ class Master:
     def _watchdog(self, recorder: Recorder, wall0: float):
         if not (self.hard_timeout and self.max_wall_time):
             return None
-        import os
-        import threading
 
         def fire():
             try:
@@ -621,7 +608,7 @@ class Master:
                              f" did not return within {self.hard_grace_s:g} s more; process stopped"})
                 print(f"emc-cosim: run stopped: wall-clock limit of {self.max_wall_time:g} s, an FMU call"
                       f" at t = {t} s did not return; the results up to there are in"
-                      f" {self.out_dir}/results.csv", file=__import__("sys").stderr, flush=True)
+                      f" {self.out_dir}/results.csv", file=sys.stderr, flush=True)
             finally:
                 os._exit(124)
 
@@ -637,13 +624,11 @@ class Master:
         plants = [i for i in insts if not i.controller]
         jacobi = self.scenario.ordering == "jacobi"
         vals, slot = self.vals, self.slot
-        system_vars = {}
         for inst in insts:
             for n in inst.inputs + inst.actuated:
                 var = inst.slave.fmu.variables[n]
                 value = var.start if var.start is not None else (0.0 if var.type == "Real" else 0)
                 vals[slot[f"{inst.name}.{n}"]] = int(value) if var.type == "Boolean" else value
-            system_vars[inst.name] = inst
         for lk in self.links:
             if getattr(lk, "direct", False):
                 vals[lk.lost] = 0

@@ -42,7 +42,7 @@ from .analysis import (
 from .master import run_scenario
 from .recorder import read_results, write_json
 from .scenario import load
-from .sweep import Sweep, parse_grid
+from .sweep import Sweep
 
 RESOLUTION = c.ENCODER_RESOLUTION_RAD_S
 PAPER = {"rmse_emc": c.PAPER_RMSE_EMC, "rmse_pi": c.PAPER_RMSE_PI,
@@ -519,7 +519,7 @@ class Report:
                 return "–"
             text = f"{ms(v['mean'])}"
             if v["n"] > 1:
-                text += (f" (every seed)" if v["min"] == v["max"]
+                text += (" (every seed)" if v["min"] == v["max"]
                          else f" (seeds: {ms(v['min'])} – {ms(v['max'])})")
             if v["censored"]:
                 k = sum(x >= max(cfg.tmax) for x in v["per_seed"])

@@ -4,8 +4,6 @@ import json
 import subprocess
 import sys
 
-import pytest
-
 from cosim.cli import main
 from cosim.recorder import read_results
 

@@ -10,10 +10,10 @@ import pytest
 from cosim.master import run_scenario
 from cosim.plain import closed_loop
 from cosim.recorder import read_results
-from cosim.reference import PAPER_PROFILE, StepReference
+from cosim.reference import PAPER_PROFILE
 from cosim.scenario import load
 from cosim.timing import FixedTiming
-from emc_fmu import DCMotor, EMCController, EMCParams, PIController
+from emc_fmu import DCMotor, EMCController, PIController
 
 FIXED = ["timing.kind=fixed", "timing.step=0.02"]
 
