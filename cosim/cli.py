@@ -80,7 +80,7 @@ def _sweep(args: argparse.Namespace) -> int:
     sweep = Sweep(args.scenario, grids, seeds=args.seeds, out_dir=out, workers=args.workers,
                   scheduler=args.scheduler, resume=args.resume, overrides=args.set or [],
                   fmu_dir=args.fmu_dir, max_wall_time=args.max_wall_time,
-                  keep_results=args.keep_results, plot=args.plot)
+                  keep_results=args.keep_results, plot=args.plot, plot_axis=args.plot_axis)
     where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} worker(s)"
     print(f"sweep of {scenario_name}: {len(sweep.points)} runs"
           f" ({' x '.join(str(len(v)) for _, v in grids) or '1'} grid points x {args.seeds} seeds) on {where}")
@@ -150,7 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", help="address of a running Dask scheduler, tcp://host:port")
     sw.add_argument("--resume", action="store_true", help="skip the runs already in sweep.csv")
     sw.add_argument("--set", action="append", metavar="KEY=VALUE", help="override for every run")
-    sw.add_argument("--plot", default="rmse_tracking", help="metric plotted against the first grid axis")
+    sw.add_argument("--plot", default="rmse_tracking", help="metric to plot (default rmse_tracking)")
+    sw.add_argument("--plot-axis", help="grid key on the x axis (default: the first --grid)")
     sw.add_argument("--keep-results", action="store_true", help="also keep each run's results.csv")
     sw.add_argument("--fmu-dir", type=Path, help="where the bundled FMUs are (built if stale)")
     sw.add_argument("--max-wall-time", type=float, help="per-run wall-clock limit, s")

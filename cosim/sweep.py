@@ -252,7 +252,7 @@ class Sweep:
                  resume: bool = False, overrides: list[str] | tuple = (), fmu_dir: Path | None = None,
                  max_wall_time: float | None = None, keep_results: bool = False,
                  progress: bool = True, plot: str | None = "rmse_tracking", client=None,
-                 label: str = ""):
+                 label: str = "", plot_axis: str | None = None):
         from .paths import default_fmu_dir
 
         if seeds < 1:
@@ -273,6 +273,10 @@ class Sweep:
         self.resume, self.keep_results = resume, keep_results
         self.fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
         self.max_wall_time, self.progress, self.plot = max_wall_time, progress, plot
+        keys = [k for k, _ in grids]
+        if plot_axis is not None and plot_axis not in keys:
+            raise SweepError(f"--plot-axis {plot_axis!r}: expected one of the grid keys {keys}")
+        self.plot_axis = plot_axis or (keys[0] if keys else None)
         self.client = client                 # an existing dask Client (kept open), or None
         self.label = label
         self.columns = ["run_id"] + [k for k, _ in grids] + ["seed", "status", "error", *METRIC_KEYS,
@@ -436,7 +440,7 @@ class Sweep:
         write_summary(self.sweep_csv, self.out_dir / "summary.csv", [k for k, _ in self.grids])
         if self.plot and self.grids:
             try:
-                plot_metric(self.out_dir / "summary.csv", self.plot, self.grids[0][0],
+                plot_metric(self.out_dir / "summary.csv", self.plot, self.plot_axis,
                             [k for k, _ in self.grids], self.out_dir / f"sweep_{self.plot}.png")
             except (KeyError, ValueError) as exc:
                 print(f"emc-cosim sweep: no plot: {exc}", file=sys.stderr)

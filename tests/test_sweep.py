@@ -120,6 +120,18 @@ def test_summary_statistics_are_those_of_the_rows(tmp_path, fmus_dir):
     assert (tmp_path / "sw" / "sweep_rmse_tracking.png").stat().st_size > 5000
 
 
+def test_the_plot_axis_must_be_a_grid_key(tmp_path):
+    with pytest.raises(SweepError, match="--plot-axis 'seed': expected one of the grid keys"):
+        Sweep("motor_emc", [parse_grid("timing.max=0.03,0.05")], out_dir=tmp_path, plot_axis="seed",
+              progress=False)
+
+
+def test_plot_against_another_axis(tmp_path, fmus_dir):
+    sweep(tmp_path, grids=["timing.max=0.03,0.05", "instances.ctrl.parameters.tau_m=0.036,0.1"], seeds=1,
+          workers=2, fmu_dir=fmus_dir, plot="rms_u_trk", plot_axis="instances.ctrl.parameters.tau_m")
+    assert (tmp_path / "sw" / "sweep_rms_u_trk.png").stat().st_size > 5000
+
+
 def test_ctrl_c_keeps_the_finished_runs(tmp_path, fmus_dir, monkeypatch):
     import distributed
 
