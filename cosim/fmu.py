@@ -197,10 +197,6 @@ class Slave:
         self._logger_ref = logger  # the ctypes callback must outlive the instance
         return cb
 
-    def errors(self) -> list[str]:
-        """Messages the FMU logged with status error or worse."""
-        return [r.message for r in self.log if r.status >= 3]
-
     def since(self, mark: int) -> list[LogRecord]:
         """Records logged after ``n_logged`` was ``mark`` (as far as the log still holds)."""
         new = self.n_logged - mark
@@ -326,14 +322,16 @@ class Slave:
 
     _CTYPES = {"Real": c_double, "Integer": c_int, "Boolean": c_int}
 
+    def _raw(self, name: str, typ: str, vrs: list[int]):
+        """The ctypes function, component, value-reference and value arrays of a raw call."""
+        n = len(vrs)
+        return (self._slave._functions[name], self._slave.component, (c_uint * n)(*vrs), n,
+                (self._CTYPES[typ] * n)())
+
     def raw_getter(self, typ: str, vrs: list[int]):
         """A function returning a ctypes array with the current values of ``vrs``."""
         name = f"fmi2Get{typ}"
-        f = self._slave._functions[name]
-        n = len(vrs)
-        vr_arr = (c_uint * n)(*vrs)
-        buf = (self._CTYPES[typ] * n)()
-        comp = self._slave.component
+        f, comp, vr_arr, n, buf = self._raw(name, typ, vrs)
 
         def get():
             status = f(comp, vr_arr, n, buf)
@@ -345,11 +343,7 @@ class Slave:
     def raw_setter(self, typ: str, vrs: list[int]):
         """A function setting ``vrs`` to a sequence of values."""
         name = f"fmi2Set{typ}"
-        f = self._slave._functions[name]
-        n = len(vrs)
-        vr_arr = (c_uint * n)(*vrs)
-        buf = (self._CTYPES[typ] * n)()
-        comp = self._slave.component
+        f, comp, vr_arr, n, buf = self._raw(name, typ, vrs)
 
         def set_(values):
             buf[:] = values

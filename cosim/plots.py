@@ -17,6 +17,16 @@ def _pyplot():
     return plt
 
 
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, write as PNG and close ``fig``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_run(out_dir: Path, scenario, columns: list[str]) -> list[Path]:
     """speeds.png, model_error.png, intervals.png, commands.png (and xy.png) in ``out_dir``."""
     plt = _pyplot()
@@ -27,11 +37,7 @@ def plot_run(out_dir: Path, scenario, columns: list[str]) -> list[Path]:
     written = []
 
     def save(fig, name):
-        fig.tight_layout()
-        path = out_dir / name
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out_dir / name))
 
     if m.tracking:
         fig, ax = plt.subplots(figsize=(9, 4))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable
 
 
 class ReferenceError(ValueError):
@@ -41,16 +41,6 @@ class StepReference:
 
 PAPER_PROFILE = StepReference(((0.0, 6.0), (5.0, -4.0)))
 """+6 rad/s then -4 rad/s (DESIGN.md §2), five seconds each."""
-
-
-def first_order_trajectory(reference, times: Sequence[float], mu: float, y0: float = 0.0) -> list[float]:
-    """y_bar at each communication point: the reference filtered by d y/dt = mu (y - r) with r
-    held between the points -- the same trajectory EMC's reference dynamics generate."""
-    out = [float(y0)]
-    for k in range(1, len(times)):
-        lam = math.exp(mu * (times[k] - times[k - 1]))
-        out.append(lam * out[-1] + (1.0 - lam) * reference(times[k - 1]))
-    return out
 
 
 # ----------------------------------------------------------------- signals of a scenario

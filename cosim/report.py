@@ -168,11 +168,9 @@ class Report:
         return self.out / "figures" / name
 
     def _save(self, fig, name: str) -> None:
-        import matplotlib.pyplot as plt
+        from .plots import save_figure
 
-        fig.tight_layout()
-        fig.savefig(self._figure(name), dpi=110)
-        plt.close(fig)
+        save_figure(fig, self._figure(name))
 
     # .................................................................. the run
     def run(self) -> dict:

@@ -320,6 +320,7 @@ class Sweep:
     # .......................................................................... specs
     def _specs(self, points: list[Point]):
         """Run specs and the files they need; points whose scenario is invalid become rows."""
+        from .master import BUNDLED_FMUS
         from .paths import ensure_built
 
         specs, assets, failed = [], {}, []
@@ -332,7 +333,6 @@ class Sweep:
                 failed.append({"run_id": p.run_id, **grid_values, "seed": p.seed, "status": "failed",
                                "error": f"ScenarioError: {exc}"})
                 continue
-            from .master import BUNDLED_FMUS
             if not ensured and any(i.fmu in BUNDLED_FMUS for i in sc.instances):
                 ensure_built(self.fmu_dir)
                 ensured = True
@@ -491,7 +491,7 @@ def write_summary(sweep_csv: Path, summary_csv: Path, grid_keys: list[str]) -> l
 
 def plot_metric(summary_csv: Path, metric: str, axis: str, grid_keys: list[str], path: Path) -> Path:
     """``metric`` (mean ± std over seeds) against grid ``axis``, one line per other combination."""
-    from .plots import _pyplot
+    from .plots import _pyplot, save_figure
 
     if f"{metric}_mean" not in ("".join(f"{m}_mean," for m in METRIC_KEYS)).split(","):
         raise KeyError(f"unknown metric {metric!r} (metrics: {', '.join(METRIC_KEYS)})")
@@ -517,7 +517,4 @@ def plot_metric(summary_csv: Path, metric: str, axis: str, grid_keys: list[str],
     ax.grid(alpha=0.3)
     if others:
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
