@@ -8,6 +8,14 @@ coexist in one process. The model identifier (and binary name) stays ``<Name>``.
 
 pythonfmu's builder runs in a subprocess: it imports the scripts and edits ``sys.path``, and a
 process that has loaded an FMU has that FMU's resources first on ``sys.path``.
+
+The linux64 binary is a status shim (``shim/fmi2_status_shim.c``, compiled here with the C
+compiler ``$CC`` or ``cc``) in front of pythonfmu's binary, renamed ``<Name>_pythonfmu.so``: it
+turns a call the FMU refused into fmi2Error (pythonfmu can only return fmi2Discard), checks value
+references before any Python runs, and seals an instance after fmi2Fatal so that pythonfmu cannot
+crash the host. Without a compiler (``--shim off``, or ``auto`` on a machine without one) the
+FMUs carry pythonfmu's binary alone and refuse calls with fmi2Discard plus an error-level log
+message. The win64 binary is always pythonfmu's alone (no cross-compiler is assumed).
 """
 
 from __future__ import annotations
@@ -20,23 +28,26 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 import zipfile
 from pathlib import Path
 
 from . import __version__
 from .fmi.interface import INTERFACES
 from .modeldescription import complete
+from .statusshim import SHIM_DIR, SHIM_PLATFORM, BuildError, add_status_shim, shim_unavailable
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 FMU_NAMES = tuple(INTERFACES)
 BUILD_INFO = "resources/emc_fmu_build.json"
 # build-time modules, not needed inside an FMU
-_NOT_BUNDLED = ("build.py", "__main__.py", "modeldescription.py")
+_NOT_BUNDLED = ("build.py", "__main__.py", "modeldescription.py", "statusshim.py")
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "stepSize": 0.02}
+SHIM_MODES = ("auto", "on", "off")
 
 
-class BuildError(RuntimeError):
-    """The FMUs could not be built."""
+class BuildWarning(UserWarning):
+    """The FMUs were built, but not as asked for by default (e.g. without the status shim)."""
 
 
 def _pythonfmu_version() -> str:
@@ -53,7 +64,8 @@ def _bundled_files() -> list[Path]:
 def source_hash() -> str:
     """Hash of everything an FMU is built from: bundled sources, the build code, pythonfmu."""
     h = hashlib.sha256(f"emc_fmu {__version__} pythonfmu {_pythonfmu_version()}".encode())
-    for path in _bundled_files() + [PACKAGE_DIR / n for n in _NOT_BUNDLED]:
+    shim = sorted(p for p in SHIM_DIR.rglob("*") if p.is_file() and p.suffix in (".c", ".h"))
+    for path in _bundled_files() + [PACKAGE_DIR / n for n in _NOT_BUNDLED] + shim:
         h.update(path.relative_to(PACKAGE_DIR).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()[:12]
 
@@ -95,7 +107,7 @@ class {name}(_Slave):
 '''
 
 
-def _finish(fmu: Path, name: str, digest: str) -> None:
+def _finish(fmu: Path, name: str, digest: str, shim: bool) -> None:
     """Complete modelDescription.xml and add the build record, writing a new zip."""
     header = {
         "description": _slave_description(name),
@@ -107,6 +119,7 @@ def _finish(fmu: Path, name: str, digest: str) -> None:
     }
     info = {"name": name, "source_hash": digest, "emc_fmu_version": __version__,
             "pythonfmu_version": _pythonfmu_version(),
+            "status_shim": [SHIM_PLATFORM] if shim else [],
             "built": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
@@ -125,12 +138,33 @@ def _slave_description(name: str) -> str:
     return SLAVES[name].description
 
 
-def build(out_dir: str | Path = "fmus", names: tuple[str, ...] = FMU_NAMES) -> list[Path]:
+def _use_shim(shim: str) -> bool:
+    if shim not in SHIM_MODES:
+        raise BuildError(f"shim = {shim!r}: expected one of {SHIM_MODES}")
+    if shim == "off":
+        return False
+    why = shim_unavailable()
+    if why is None:
+        return True
+    if shim == "on":
+        raise BuildError(f"cannot build the status shim: {why} (or build with --shim off: refused"
+                         " calls are then fmi2Discard with an error-level log message)")
+    warnings.warn(f"FMUs built without the status shim: {why}. They refuse bad calls with"
+                  " fmi2Discard and an error-level log message instead of fmi2Error.",
+                  BuildWarning, stacklevel=3)
+    return False
+
+
+def build(out_dir: str | Path = "fmus", names: tuple[str, ...] = FMU_NAMES,
+          shim: str = "auto") -> list[Path]:
     """Build the FMUs ``names`` into ``out_dir``; return their paths. Existing FMUs are replaced
-    only once every requested FMU has been built."""
+    only once every requested FMU has been built. ``shim``: ``auto`` puts the status shim in
+    front of the linux64 binary when this machine can compile it (else warns), ``on`` requires
+    it, ``off`` leaves pythonfmu's binary alone."""
     unknown = [n for n in names if n not in INTERFACES]
     if unknown:
         raise BuildError(f"unknown FMU {unknown[0]!r}: expected one of {FMU_NAMES}")
+    with_shim = _use_shim(shim)
     out_dir = Path(out_dir).resolve()
     digest = source_hash()
     package = f"emc_fmu_{digest}"
@@ -155,7 +189,9 @@ def build(out_dir: str | Path = "fmus", names: tuple[str, ...] = FMU_NAMES) -> l
         if run.returncode != 0:
             raise BuildError(f"pythonfmu failed to build the FMUs:\n{run.stderr.strip()}")
         for name in names:
-            _finish(staged / f"{name}.fmu", name, digest)
+            _finish(staged / f"{name}.fmu", name, digest, with_shim)
+            if with_shim:
+                add_status_shim(staged / f"{name}.fmu")
         out_dir.mkdir(parents=True, exist_ok=True)
         paths = []
         for name in names:
@@ -171,13 +207,23 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("build", help="write the FMUs")
     b.add_argument("--out", default="fmus", help="output folder (default: fmus/)")
     b.add_argument("--only", nargs="+", choices=FMU_NAMES, help="build only these FMUs")
+    b.add_argument("--shim", choices=SHIM_MODES, default="auto",
+                   help="the linux64 status shim that returns fmi2Error for refused calls (needs a C"
+                        " compiler): auto (default: if one is found), on (required), off")
     args = parser.parse_args(argv)
     start = time.perf_counter()
     try:
-        paths = build(args.out, tuple(args.only or FMU_NAMES))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", BuildWarning)
+            paths = build(args.out, tuple(args.only or FMU_NAMES), shim=args.shim)
     except (BuildError, OSError) as exc:
         print(f"emc-fmu: error: {exc}", file=sys.stderr)
         return 1
+    for w in caught:
+        if issubclass(w.category, BuildWarning):
+            print(f"emc-fmu: warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     for p in paths:
         print(f"  {p}")
     print(f"built {len(paths)} FMU(s) from sources {source_hash()} in {time.perf_counter() - start:.2f} s")

@@ -10,7 +10,7 @@ from emc_fmu.build import build
 @pytest.fixture(scope="session")
 def fmus_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmus")
-    build(out)
+    build(out, shim="on")    # the tests need the status shim: fail loudly without a compiler
     return out
 
 

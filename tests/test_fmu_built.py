@@ -227,7 +227,7 @@ def test_bad_input_is_an_fmi_failure_with_a_log_line_and_the_process_survives(fm
         s.set({"y": math.nan})
         with pytest.raises(FMUError) as err:
             s.do_step(0.0, 0.02)
-        assert err.value.status == 2                    # fmi2Discard: see emc_fmu/fmi/base.py
+        assert err.value.status == 3                    # fmi2Error (the status shim)
         assert err.value.call == "fmi2DoStep" and err.value.time == 0.0
         assert any("y = nan: expected a finite number" in m for m in err.value.messages)
         s.set({"y": 0.5})

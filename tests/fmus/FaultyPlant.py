@@ -1,6 +1,7 @@
 """A first-order plant FMU for fault-injection tests: from ``fail_at`` (s) on, doStep fails
 the way ``mode`` says: 1 = fmi2Discard with an error log line, 2 = a Python exception
-(pythonfmu: fmi2Fatal), 3 = NaN output, 4 = a slow step (``delay`` seconds of sleep)."""
+(pythonfmu: fmi2Fatal), 3 = NaN output, 4 = a slow step (``delay`` seconds of sleep),
+5 = as 1, and before that an info (fmi2OK, category logAll) and a warning message every step."""
 
 import math
 import time
@@ -31,8 +32,11 @@ class FaultyPlant(Fmi2Slave):
                                     variability=Fmi2Variability.fixed))
 
     def do_step(self, current_time, step_size):
+        if self.mode == 5:
+            self.log(f"info: step at t = {current_time}")
+            self.log(f"warning: step at t = {current_time}", Fmi2Status.warning)
         if current_time + step_size > self.fail_at:
-            if self.mode == 1:
+            if self.mode in (1, 5):
                 self.log(f"injected failure at t = {current_time}", Fmi2Status.error)
                 return False
             if self.mode == 2:

@@ -1,0 +1,534 @@
+/* fmi2_status_shim.c: the FMI 2.0 co-simulation binary of the EMC FMUs.
+ *
+ * pythonfmu 0.7.0's binary lets Python return only fmi2OK or fmi2Discard; an exception becomes
+ * fmi2Fatal, after which that binary keeps using Python objects it has released (later calls
+ * on the instance, even fmi2FreeInstance, can crash the host). This library sits in front of it
+ * and gives the host the statuses the FMI standard asks for:
+ *
+ *  - a call during which the FMU logged an error-level message returns fmi2Error (the FMU
+ *    refuses a bad master call, NaN input or out-of-range parameter that way: the message names
+ *    the values);
+ *  - value references and pointers are checked here, before any Python code runs: an unknown
+ *    value reference, one of the wrong type, or a NULL array is fmi2Error, never a crash;
+ *  - after fmi2Fatal the instance is sealed: every later call returns fmi2Fatal without
+ *    touching pythonfmu, and fmi2FreeInstance releases only this library's part.
+ *
+ * Messages. pythonfmu drops every message when logging is off, so its instance always logs to
+ * this library, which forwards to the host: messages of status fmi2Error or worse always (the
+ * reason of an error is never lost), the others when the host turned logging on and, if it
+ * named categories in fmi2SetDebugLogging, only those categories.
+ *
+ * Built by `emc-fmu build` for each FMU with
+ *   EMC_INNER_LIBRARY   file name of pythonfmu's binary, in the folder of this library
+ *   EMC_VARIABLE_TYPES  one letter per value reference 0, 1, ...: R(eal) I(nteger) B(oolean)
+ *                       S(tring), '-' for none
+ *   EMC_MODEL_NAME      model identifier, for messages
+ * Standard C and POSIX dlopen only.
+ */
+
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#if !defined(EMC_INNER_LIBRARY) || !defined(EMC_VARIABLE_TYPES) || !defined(EMC_MODEL_NAME)
+#error "define EMC_INNER_LIBRARY, EMC_VARIABLE_TYPES and EMC_MODEL_NAME"
+#endif
+
+static const char VARIABLE_TYPES[] = EMC_VARIABLE_TYPES;
+#define N_VR (sizeof(VARIABLE_TYPES) - 1)
+
+/* ------------------------------------------------------------------ pythonfmu's binary */
+
+static struct {
+    void *handle;
+    fmi2SetDebugLoggingTYPE *setDebugLogging;
+    fmi2InstantiateTYPE *instantiate;
+    fmi2FreeInstanceTYPE *freeInstance;
+    fmi2SetupExperimentTYPE *setupExperiment;
+    fmi2EnterInitializationModeTYPE *enterInitializationMode;
+    fmi2ExitInitializationModeTYPE *exitInitializationMode;
+    fmi2TerminateTYPE *terminate;
+    fmi2ResetTYPE *reset;
+    fmi2GetRealTYPE *getReal;
+    fmi2GetIntegerTYPE *getInteger;
+    fmi2GetBooleanTYPE *getBoolean;
+    fmi2GetStringTYPE *getString;
+    fmi2SetRealTYPE *setReal;
+    fmi2SetIntegerTYPE *setInteger;
+    fmi2SetBooleanTYPE *setBoolean;
+    fmi2SetStringTYPE *setString;
+    fmi2GetFMUstateTYPE *getFMUstate;
+    fmi2SetFMUstateTYPE *setFMUstate;
+    fmi2FreeFMUstateTYPE *freeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE *serializedFMUstateSize;
+    fmi2SerializeFMUstateTYPE *serializeFMUstate;
+    fmi2DeSerializeFMUstateTYPE *deSerializeFMUstate;
+    fmi2GetDirectionalDerivativeTYPE *getDirectionalDerivative;
+    fmi2SetRealInputDerivativesTYPE *setRealInputDerivatives;
+    fmi2GetRealOutputDerivativesTYPE *getRealOutputDerivatives;
+    fmi2DoStepTYPE *doStep;
+    fmi2CancelStepTYPE *cancelStep;
+    fmi2GetStatusTYPE *getStatus;
+    fmi2GetRealStatusTYPE *getRealStatus;
+    fmi2GetIntegerStatusTYPE *getIntegerStatus;
+    fmi2GetBooleanStatusTYPE *getBooleanStatus;
+    fmi2GetStringStatusTYPE *getStringStatus;
+} inner;
+
+/* Load pythonfmu's binary from the folder of this library; NULL on success, else a reason. */
+static const char *load_inner(char *why, size_t n) {
+    Dl_info info;
+    char path[4096];
+    const char *slash;
+    size_t dir;
+    void *h;
+
+    if (inner.handle) return NULL;
+    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
+        snprintf(why, n, "cannot locate the FMU binary itself (dladdr failed)");
+        return why;
+    }
+    slash = strrchr(info.dli_fname, '/');
+    dir = slash ? (size_t)(slash - info.dli_fname) + 1 : 0;
+    if (dir + strlen(EMC_INNER_LIBRARY) + 1 > sizeof path) {
+        snprintf(why, n, "the path of the FMU binary is too long: %s", info.dli_fname);
+        return why;
+    }
+    memcpy(path, info.dli_fname, dir);
+    strcpy(path + dir, EMC_INNER_LIBRARY);
+    h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!h) {
+        snprintf(why, n, "cannot load pythonfmu's binary %s: %s", path, dlerror());
+        return why;
+    }
+#define LOAD(field, symbol) inner.field = (symbol##TYPE *)dlsym(h, #symbol)
+    LOAD(setDebugLogging, fmi2SetDebugLogging);
+    LOAD(instantiate, fmi2Instantiate);
+    LOAD(freeInstance, fmi2FreeInstance);
+    LOAD(setupExperiment, fmi2SetupExperiment);
+    LOAD(enterInitializationMode, fmi2EnterInitializationMode);
+    LOAD(exitInitializationMode, fmi2ExitInitializationMode);
+    LOAD(terminate, fmi2Terminate);
+    LOAD(reset, fmi2Reset);
+    LOAD(getReal, fmi2GetReal);
+    LOAD(getInteger, fmi2GetInteger);
+    LOAD(getBoolean, fmi2GetBoolean);
+    LOAD(getString, fmi2GetString);
+    LOAD(setReal, fmi2SetReal);
+    LOAD(setInteger, fmi2SetInteger);
+    LOAD(setBoolean, fmi2SetBoolean);
+    LOAD(setString, fmi2SetString);
+    LOAD(getFMUstate, fmi2GetFMUstate);
+    LOAD(setFMUstate, fmi2SetFMUstate);
+    LOAD(freeFMUstate, fmi2FreeFMUstate);
+    LOAD(serializedFMUstateSize, fmi2SerializedFMUstateSize);
+    LOAD(serializeFMUstate, fmi2SerializeFMUstate);
+    LOAD(deSerializeFMUstate, fmi2DeSerializeFMUstate);
+    LOAD(getDirectionalDerivative, fmi2GetDirectionalDerivative);
+    LOAD(setRealInputDerivatives, fmi2SetRealInputDerivatives);
+    LOAD(getRealOutputDerivatives, fmi2GetRealOutputDerivatives);
+    LOAD(doStep, fmi2DoStep);
+    LOAD(cancelStep, fmi2CancelStep);
+    LOAD(getStatus, fmi2GetStatus);
+    LOAD(getRealStatus, fmi2GetRealStatus);
+    LOAD(getIntegerStatus, fmi2GetIntegerStatus);
+    LOAD(getBooleanStatus, fmi2GetBooleanStatus);
+    LOAD(getStringStatus, fmi2GetStringStatus);
+#undef LOAD
+    if (!inner.instantiate || !inner.freeInstance || !inner.doStep) {
+        snprintf(why, n, "%s does not export the FMI 2.0 co-simulation functions", path);
+        dlclose(h);
+        memset(&inner, 0, sizeof inner);
+        return why;
+    }
+    inner.handle = h;
+    return NULL;
+}
+
+/* ------------------------------------------------------------------ one instance */
+
+typedef struct {
+    fmi2Component inner;            /* pythonfmu's instance */
+    fmi2CallbackFunctions host;     /* the host's callbacks */
+    fmi2CallbackFunctions mine;     /* handed to pythonfmu: our logger, the host's memory */
+    char *name;
+    fmi2Status worst;               /* worst status logged during the current call */
+    int fatal;                      /* pythonfmu returned fmi2Fatal: never call it again */
+    int logging;                    /* the host wants messages below fmi2Error */
+    size_t n_categories;            /* ... of these categories only (0: all) */
+    char **categories;
+} Instance;
+
+static void free_categories(Instance *s) {
+    size_t i;
+    for (i = 0; i < s->n_categories; i++) free(s->categories[i]);
+    free(s->categories);
+    s->categories = NULL;
+    s->n_categories = 0;
+}
+
+static int wanted(const Instance *s, fmi2Status status, fmi2String category) {
+    size_t i;
+    if (status >= fmi2Error) return 1;
+    if (!s->logging) return 0;
+    if (s->n_categories == 0) return 1;
+    for (i = 0; i < s->n_categories; i++)
+        if (category && strcmp(category, s->categories[i]) == 0) return 1;
+    return 0;
+}
+
+/* Hand a formatted text to the host's printf-style logger unchanged: '%' doubled, no args. */
+static void forward(const Instance *s, fmi2Status status, fmi2String category, const char *text) {
+    size_t n = 0, i, j;
+    char *escaped;
+    if (!s->host.logger) return;
+    for (i = 0; text[i]; i++) n += text[i] == '%' ? 2 : 1;
+    escaped = (char *)malloc(n + 1);
+    if (!escaped) {
+        s->host.logger(s->host.componentEnvironment, s->name, status, category,
+                       "(message lost: out of memory)");
+        return;
+    }
+    for (i = 0, j = 0; text[i]; i++) {
+        escaped[j++] = text[i];
+        if (text[i] == '%') escaped[j++] = '%';
+    }
+    escaped[j] = '\0';
+    s->host.logger(s->host.componentEnvironment, s->name, status, category, escaped);
+    free(escaped);
+}
+
+static void vlog(Instance *s, fmi2Status status, fmi2String category, const char *fmt, va_list ap) {
+    va_list copy;
+    int n;
+    char small[512], *text = small;
+    if (status > s->worst) s->worst = status;
+    if (!wanted(s, status, category)) return;
+    va_copy(copy, ap);
+    n = vsnprintf(small, sizeof small, fmt ? fmt : "", copy);
+    va_end(copy);
+    if (n < 0) {
+        forward(s, status, category, "(message could not be formatted)");
+        return;
+    }
+    if ((size_t)n >= sizeof small) {
+        text = (char *)malloc((size_t)n + 1);
+        if (text) vsnprintf(text, (size_t)n + 1, fmt, ap);
+        else text = small;  /* truncated rather than lost */
+    }
+    forward(s, status, category, text);
+    if (text != small) free(text);
+}
+
+/* The logger pythonfmu calls: componentEnvironment is the Instance. */
+static void inner_logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
+                         fmi2String category, fmi2String message, ...) {
+    va_list ap;
+    (void)instanceName;
+    if (!env) return;
+    va_start(ap, message);
+    vlog((Instance *)env, status, category, message, ap);
+    va_end(ap);
+}
+
+/* A message of this library, with the instance name in front as the FMU's own messages have. */
+static fmi2Status refuse(Instance *s, fmi2Status status, const char *fmt, ...) {
+    char text[1024];
+    va_list ap;
+    const char *category = status >= fmi2Fatal ? "logStatusFatal"
+                           : status >= fmi2Error ? "logStatusError" : "logStatusWarning";
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    if (status > s->worst) s->worst = status;
+    if (wanted(s, status, category)) forward(s, status, category, text);
+    return status;
+}
+
+/* Begin a forwarded call: the instance is valid and not sealed by an earlier fmi2Fatal. */
+#define ENTER(c, call)                                                                       \
+    Instance *s = (Instance *)(c);                                                           \
+    if (!s) return fmi2Error;                                                                \
+    if (s->fatal)                                                                            \
+        return refuse(s, fmi2Fatal, "%s: %s refused: the instance returned fmi2Fatal earlier " \
+                      "and cannot be used any more (free it)", s->name, call);               \
+    s->worst = fmi2OK
+
+/* The status of a forwarded call: fmi2Error if an error was logged during it, sealed on Fatal. */
+static fmi2Status leave(Instance *s, fmi2Status status) {
+    if (status == fmi2Fatal || s->worst >= fmi2Fatal) {
+        s->fatal = 1;
+        return fmi2Fatal;
+    }
+    if (s->worst >= fmi2Error && status < fmi2Error) return fmi2Error;
+    return status;
+}
+
+#define MISSING(field, call)                                                                 \
+    if (!inner.field) return refuse(s, fmi2Error, "%s: %s is not supported by this FMU",     \
+                                    s->name, call)
+
+static const char *type_name(char t) {
+    switch (t) {
+    case 'R': return "a Real";
+    case 'I': return "an Integer";
+    case 'B': return "a Boolean";
+    case 'S': return "a String";
+    default: return "not a known";
+    }
+}
+
+/* Check a value-reference array of type t; fmi2OK or the (logged) fmi2Error. */
+static fmi2Status check_vrs(Instance *s, const char *call, char t, const fmi2ValueReference vr[],
+                            size_t nvr, const void *value) {
+    size_t i;
+    if (nvr == 0) return fmi2OK;
+    if (!vr || !value)
+        return refuse(s, fmi2Error, "%s: %s with nvr = %lu but vr = %p, value = %p: expected "
+                      "two arrays of nvr elements", s->name, call, (unsigned long)nvr,
+                      (const void *)vr, value);
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= N_VR || VARIABLE_TYPES[vr[i]] != t) {
+            char actual = vr[i] < N_VR ? VARIABLE_TYPES[vr[i]] : '-';
+            return refuse(s, fmi2Error, "%s: %s: vr[%lu] = %u is %s variable of %s: expected "
+                          "the value reference of %s variable", s->name, call,
+                          (unsigned long)i, vr[i], type_name(actual), EMC_MODEL_NAME,
+                          type_name(t));
+        }
+    }
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ FMI 2.0 functions */
+
+FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
+
+FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
+                                          fmi2String fmuGUID, fmi2String fmuResourceLocation,
+                                          const fmi2CallbackFunctions *functions,
+                                          fmi2Boolean visible, fmi2Boolean loggingOn) {
+    char why[4200];
+    const char *name = instanceName ? instanceName : "";
+    Instance *s;
+
+    if (!functions) return NULL;  /* nothing to report with */
+    if (load_inner(why, sizeof why)) {
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, name, fmi2Fatal, "logStatusFatal",
+                              "%s", why);
+        return NULL;
+    }
+    s = (Instance *)calloc(1, sizeof *s);
+    if (!s || !(s->name = strdup(name))) {
+        free(s);
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, name, fmi2Fatal, "logStatusFatal",
+                              "out of memory");
+        return NULL;
+    }
+    s->host = *functions;
+    s->mine = *functions;
+    s->mine.logger = inner_logger;
+    s->mine.componentEnvironment = s;
+    s->logging = loggingOn != fmi2False;
+    /* always on inside: pythonfmu would drop the error messages otherwise */
+    s->inner = inner.instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine,
+                                 visible, fmi2True);
+    if (!s->inner) {
+        free(s->name);
+        free(s);
+        return NULL;
+    }
+    return s;
+}
+
+FMI2_Export void fmi2FreeInstance(fmi2Component c) {
+    Instance *s = (Instance *)c;
+    if (!s) return;
+    if (!s->fatal) inner.freeInstance(s->inner);
+    /* after fmi2Fatal pythonfmu's instance is abandoned: freeing it can crash the host */
+    free_categories(s);
+    free(s->name);
+    free(s);
+}
+
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn,
+                                           size_t nCategories, const fmi2String categories[]) {
+    size_t i;
+    ENTER(c, "fmi2SetDebugLogging");
+    if (nCategories > 0 && !categories)
+        return refuse(s, fmi2Error, "%s: fmi2SetDebugLogging with nCategories = %lu but "
+                      "categories = NULL", s->name, (unsigned long)nCategories);
+    free_categories(s);
+    s->logging = loggingOn != fmi2False;
+    if (s->logging && nCategories > 0) {
+        s->categories = (char **)calloc(nCategories, sizeof(char *));
+        if (!s->categories) return refuse(s, fmi2Error, "%s: out of memory", s->name);
+        for (i = 0; i < nCategories; i++) {
+            s->categories[i] = strdup(categories[i] ? categories[i] : "");
+            if (!s->categories[i]) {
+                free_categories(s);
+                return refuse(s, fmi2Error, "%s: out of memory", s->name);
+            }
+            s->n_categories = i + 1;
+        }
+    }
+    /* pythonfmu keeps logging everything to us; the filter above is ours */
+    return inner.setDebugLogging ? leave(s, inner.setDebugLogging(s->inner, fmi2True, 0, NULL))
+                                 : fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                                           fmi2Real tolerance, fmi2Real startTime,
+                                           fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    ENTER(c, "fmi2SetupExperiment");
+    MISSING(setupExperiment, "fmi2SetupExperiment");
+    return leave(s, inner.setupExperiment(s->inner, toleranceDefined, tolerance, startTime,
+                                          stopTimeDefined, stopTime));
+}
+
+#define FORWARD0(fn, field)                                                                  \
+    FMI2_Export fmi2Status fn(fmi2Component c) {                                             \
+        ENTER(c, #fn);                                                                       \
+        MISSING(field, #fn);                                                                 \
+        return leave(s, inner.field(s->inner));                                              \
+    }
+
+FORWARD0(fmi2EnterInitializationMode, enterInitializationMode)
+FORWARD0(fmi2ExitInitializationMode, exitInitializationMode)
+FORWARD0(fmi2Terminate, terminate)
+FORWARD0(fmi2Reset, reset)
+FORWARD0(fmi2CancelStep, cancelStep)
+
+#define GETSET(fn, field, letter, ctype)                                                     \
+    FMI2_Export fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,    \
+                              ctype value[]) {                                               \
+        fmi2Status checked;                                                                  \
+        ENTER(c, #fn);                                                                       \
+        MISSING(field, #fn);                                                                 \
+        checked = check_vrs(s, #fn, letter, vr, nvr, value);                                 \
+        if (checked != fmi2OK) return checked;                                               \
+        if (nvr == 0) return fmi2OK;                                                         \
+        return leave(s, inner.field(s->inner, vr, nvr, value));                              \
+    }
+
+GETSET(fmi2GetReal, getReal, 'R', fmi2Real)
+GETSET(fmi2GetInteger, getInteger, 'I', fmi2Integer)
+GETSET(fmi2GetBoolean, getBoolean, 'B', fmi2Boolean)
+GETSET(fmi2GetString, getString, 'S', fmi2String)
+GETSET(fmi2SetReal, setReal, 'R', const fmi2Real)
+GETSET(fmi2SetInteger, setInteger, 'I', const fmi2Integer)
+GETSET(fmi2SetBoolean, setBoolean, 'B', const fmi2Boolean)
+GETSET(fmi2SetString, setString, 'S', const fmi2String)
+
+FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ENTER(c, "fmi2GetFMUstate");
+    MISSING(getFMUstate, "fmi2GetFMUstate");
+    if (!FMUstate) return refuse(s, fmi2Error, "%s: fmi2GetFMUstate with FMUstate = NULL", s->name);
+    return leave(s, inner.getFMUstate(s->inner, FMUstate));
+}
+
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    ENTER(c, "fmi2SetFMUstate");
+    MISSING(setFMUstate, "fmi2SetFMUstate");
+    if (!FMUstate) return refuse(s, fmi2Error, "%s: fmi2SetFMUstate with FMUstate = NULL", s->name);
+    return leave(s, inner.setFMUstate(s->inner, FMUstate));
+}
+
+FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ENTER(c, "fmi2FreeFMUstate");
+    MISSING(freeFMUstate, "fmi2FreeFMUstate");
+    if (!FMUstate || !*FMUstate) return fmi2OK;  /* nothing to free */
+    return leave(s, inner.freeFMUstate(s->inner, FMUstate));
+}
+
+FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate,
+                                                  size_t *size) {
+    ENTER(c, "fmi2SerializedFMUstateSize");
+    MISSING(serializedFMUstateSize, "fmi2SerializedFMUstateSize");
+    if (!FMUstate || !size)
+        return refuse(s, fmi2Error, "%s: fmi2SerializedFMUstateSize with a NULL FMUstate or size",
+                      s->name);
+    return leave(s, inner.serializedFMUstateSize(s->inner, FMUstate, size));
+}
+
+FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
+                                             fmi2Byte serializedState[], size_t size) {
+    ENTER(c, "fmi2SerializeFMUstate");
+    MISSING(serializeFMUstate, "fmi2SerializeFMUstate");
+    if (!FMUstate || (size > 0 && !serializedState))
+        return refuse(s, fmi2Error, "%s: fmi2SerializeFMUstate with a NULL FMUstate or buffer",
+                      s->name);
+    return leave(s, inner.serializeFMUstate(s->inner, FMUstate, serializedState, size));
+}
+
+FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                               size_t size, fmi2FMUstate *FMUstate) {
+    ENTER(c, "fmi2DeSerializeFMUstate");
+    MISSING(deSerializeFMUstate, "fmi2DeSerializeFMUstate");
+    if (!FMUstate || (size > 0 && !serializedState))
+        return refuse(s, fmi2Error, "%s: fmi2DeSerializeFMUstate with a NULL buffer or FMUstate",
+                      s->name);
+    return leave(s, inner.deSerializeFMUstate(s->inner, serializedState, size, FMUstate));
+}
+
+FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c,
+                                                    const fmi2ValueReference vUnknown_ref[],
+                                                    size_t nUnknown,
+                                                    const fmi2ValueReference vKnown_ref[],
+                                                    size_t nKnown, const fmi2Real dvKnown[],
+                                                    fmi2Real dvUnknown[]) {
+    ENTER(c, "fmi2GetDirectionalDerivative");
+    /* canProvideDirectionalDerivative is false in modelDescription.xml */
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
+    (void)dvUnknown;
+    return refuse(s, fmi2Error, "%s: fmi2GetDirectionalDerivative is not supported by this FMU "
+                  "(canProvideDirectionalDerivative = false)", s->name);
+}
+
+FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                                   size_t nvr, const fmi2Integer order[],
+                                                   const fmi2Real value[]) {
+    ENTER(c, "fmi2SetRealInputDerivatives");
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return refuse(s, fmi2Error, "%s: fmi2SetRealInputDerivatives is not supported by this FMU "
+                  "(canInterpolateInputs = false)", s->name);
+}
+
+FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c,
+                                                    const fmi2ValueReference vr[], size_t nvr,
+                                                    const fmi2Integer order[], fmi2Real value[]) {
+    ENTER(c, "fmi2GetRealOutputDerivatives");
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return refuse(s, fmi2Error, "%s: fmi2GetRealOutputDerivatives is not supported by this FMU "
+                  "(maxOutputDerivativeOrder = 0)", s->name);
+}
+
+FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                                  fmi2Real communicationStepSize,
+                                  fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    ENTER(c, "fmi2DoStep");
+    return leave(s, inner.doStep(s->inner, currentCommunicationPoint, communicationStepSize,
+                                 noSetFMUStatePriorToCurrentPoint));
+}
+
+#define STATUS(fn, field, ctype)                                                             \
+    FMI2_Export fmi2Status fn(fmi2Component c, const fmi2StatusKind kind, ctype *value) {    \
+        ENTER(c, #fn);                                                                       \
+        MISSING(field, #fn);                                                                 \
+        if (!value) return refuse(s, fmi2Error, "%s: " #fn " with value = NULL", s->name);   \
+        return leave(s, inner.field(s->inner, kind, value));                                 \
+    }
+
+STATUS(fmi2GetStatus, getStatus, fmi2Status)
+STATUS(fmi2GetRealStatus, getRealStatus, fmi2Real)
+STATUS(fmi2GetIntegerStatus, getIntegerStatus, fmi2Integer)
+STATUS(fmi2GetBooleanStatus, getBooleanStatus, fmi2Boolean)
+STATUS(fmi2GetStringStatus, getStringStatus, fmi2String)
