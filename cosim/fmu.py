@@ -242,7 +242,7 @@ class Slave:
         n = len(self.log)
         self._check("fmi2ExitInitializationMode", self._slave.exitInitializationMode, time=self.time)
         errors = [r.message for r in list(self.log)[n:] if r.status >= 3]
-        if errors:  # pythonfmu cannot return fmi2Error here; the FMU says it in its log
+        if errors:  # a pythonfmu FMU without the status shim returns OK; its log says it
             raise FMUError(self.name, "fmi2ExitInitializationMode", self.time, 3, errors)
 
     def do_step(self, t: float, h: float) -> None:

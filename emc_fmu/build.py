@@ -30,6 +30,7 @@ import tempfile
 import time
 import warnings
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from . import __version__
@@ -41,7 +42,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 FMU_NAMES = tuple(INTERFACES)
 BUILD_INFO = "resources/emc_fmu_build.json"
 # build-time modules, not needed inside an FMU
-_NOT_BUNDLED = ("build.py", "__main__.py", "modeldescription.py", "statusshim.py")
+_NOT_BUNDLED = ("build.py", "__main__.py", "modeldescription.py", "statusshim.py", "docs.py")
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "stepSize": 0.02}
 SHIM_MODES = ("auto", "on", "off")
 
@@ -190,8 +191,9 @@ def build(out_dir: str | Path = "fmus", names: tuple[str, ...] = FMU_NAMES,
             raise BuildError(f"pythonfmu failed to build the FMUs:\n{run.stderr.strip()}")
         for name in names:
             _finish(staged / f"{name}.fmu", name, digest, with_shim)
-            if with_shim:
-                add_status_shim(staged / f"{name}.fmu")
+        if with_shim:   # one compiler run per FMU, side by side
+            with ThreadPoolExecutor(max_workers=len(names)) as pool:
+                list(pool.map(add_status_shim, [staged / f"{n}.fmu" for n in names]))
         out_dir.mkdir(parents=True, exist_ok=True)
         paths = []
         for name in names:
@@ -199,6 +201,20 @@ def build(out_dir: str | Path = "fmus", names: tuple[str, ...] = FMU_NAMES,
             shutil.move(str(staged / f"{name}.fmu"), dest)
             paths.append(dest)
     return paths
+
+
+def _docs(readme: str | None) -> int:
+    from . import docs
+    if readme is None:
+        print(docs.fmu_sections(), end="")
+        return 0
+    try:
+        changed = docs.write(readme)
+    except (OSError, ValueError) as exc:
+        print(f"emc-fmu: error: {readme}: {exc}", file=sys.stderr)
+        return 1
+    print(f"{readme}: {'updated' if changed else 'already up to date'}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -210,7 +226,11 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--shim", choices=SHIM_MODES, default="auto",
                    help="the linux64 status shim that returns fmi2Error for refused calls (needs a C"
                         " compiler): auto (default: if one is found), on (required), off")
+    d = sub.add_parser("docs", help="print the README's section per FMU, from the interface tables")
+    d.add_argument("--write", metavar="README", help="replace the generated block in this file")
     args = parser.parse_args(argv)
+    if args.command == "docs":
+        return _docs(args.write)
     start = time.perf_counter()
     try:
         with warnings.catch_warnings(record=True) as caught:

@@ -16,8 +16,11 @@ Why the last point. pythonfmu 0.7.0 turns any exception raised in a callback int
 after which its wrapper keeps using Python objects it has released: later calls on that instance
 can crash the host. So a refused call is reported as an error-level log message naming the
 values, and doStep returns fmi2Discard (the only non-OK status pythonfmu lets Python return).
-A refused call changes nothing, so the master may correct it and go on; an unexpected failure
-(a bug) or an illegal parameter leaves the instance refusing every step until fmi2Reset.
+The status shim in front of pythonfmu's binary (``emc_fmu/shim/fmi2_status_shim.c``) turns any
+call during which such a message was logged into fmi2Error; without it (``--shim off``, win64)
+the host sees fmi2Discard plus the message. A refused call changes nothing, so the master may
+correct it and go on; an unexpected failure (a bug) or an illegal parameter leaves the instance
+refusing every step until fmi2Reset.
 """
 
 from __future__ import annotations

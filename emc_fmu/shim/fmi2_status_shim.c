@@ -11,7 +11,9 @@
  *  - value references and pointers are checked here, before any Python code runs: an unknown
  *    value reference, one of the wrong type, or a NULL array is fmi2Error, never a crash;
  *  - after fmi2Fatal the instance is sealed: every later call returns fmi2Fatal without
- *    touching pythonfmu, and fmi2FreeInstance releases only this library's part.
+ *    touching pythonfmu, and fmi2FreeInstance releases only this library's part;
+ *  - in a host without Python (a C/C++ tool) it loads libpython 3 first ($EMC_FMU_LIBPYTHON,
+ *    else the newest the dynamic linker finds): pythonfmu's binary needs the Python C API.
  *
  * Messages. pythonfmu drops every message when logging is off, so its instance always logs to
  * this library, which forwards to the host: messages of status fmi2Error or worse always (the
@@ -80,6 +82,21 @@ static struct {
     fmi2GetStringStatusTYPE *getStringStatus;
 } inner;
 
+/* Make the Python C API available to pythonfmu's binary in a host that has no Python: the
+ * library named by $EMC_FMU_LIBPYTHON, else the first libpython 3 found by the dynamic linker.
+ * NULL on success, else what was tried. */
+static const char *load_python(void) {
+    static const char *const candidates[] = {
+        "libpython3.so", "libpython3.15.so.1.0", "libpython3.14.so.1.0", "libpython3.13.so.1.0",
+        "libpython3.12.so.1.0", "libpython3.11.so.1.0", "libpython3.10.so.1.0"};
+    const char *env = getenv("EMC_FMU_LIBPYTHON");
+    size_t i;
+    if (env && *env) return dlopen(env, RTLD_NOW | RTLD_GLOBAL) ? NULL : env;
+    for (i = 0; i < sizeof candidates / sizeof candidates[0]; i++)
+        if (dlopen(candidates[i], RTLD_NOW | RTLD_GLOBAL)) return NULL;
+    return "libpython3.so and libpython3.10-3.15.so.1.0";
+}
+
 /* Load pythonfmu's binary from the folder of this library; NULL on success, else a reason. */
 static const char *load_inner(char *why, size_t n) {
     Dl_info info;
@@ -103,8 +120,29 @@ static const char *load_inner(char *why, size_t n) {
     strcpy(path + dir, EMC_INNER_LIBRARY);
     h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!h) {
-        snprintf(why, n, "cannot load pythonfmu's binary %s: %s", path, dlerror());
-        return why;
+        char err[1024];
+        const char *e = dlerror();
+        snprintf(err, sizeof err, "%s", e ? e : "unknown dlopen error");  /* dlerror's text
+                                                                          dies at the next call */
+        if (strstr(err, "undefined symbol") && strstr(err, "Py")) {
+            /* a host without Python (a C/C++ tool): bring in libpython, then try again */
+            const char *tried = load_python();
+            if (tried) {
+                snprintf(why, n, "cannot load pythonfmu's binary %s: %s; it needs the Python 3"
+                         " shared library, and loading %s failed (set EMC_FMU_LIBPYTHON to the"
+                         " path of libpython3.X.so.1.0, or preload it)", path, err, tried);
+                return why;
+            }
+            h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+            if (!h) {
+                e = dlerror();
+                snprintf(err, sizeof err, "%s", e ? e : "unknown dlopen error");
+            }
+        }
+        if (!h) {
+            snprintf(why, n, "cannot load pythonfmu's binary %s: %s", path, err);
+            return why;
+        }
     }
 #define LOAD(field, symbol) inner.field = (symbol##TYPE *)dlsym(h, #symbol)
     LOAD(setDebugLogging, fmi2SetDebugLogging);
