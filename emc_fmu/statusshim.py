@@ -100,7 +100,7 @@ def compile_shim(model_identifier: str, types: str, dest: Path) -> Path:
                 "-fvisibility=hidden", f"-I{SHIM_DIR / 'include'}",
                 f'-DEMC_INNER_LIBRARY="{inner_library(model_identifier)}"',
                 f'-DEMC_VARIABLE_TYPES="{types}"', f'-DEMC_MODEL_NAME="{model_identifier}"',
-                "-o", str(dest), str(SHIM_SOURCE), "-ldl"]
+                "-pthread", "-o", str(dest), str(SHIM_SOURCE), "-ldl"]
     try:
         run = subprocess.run(cmd, capture_output=True, text=True)
     except OSError as exc:

@@ -355,3 +355,40 @@ def test_a_broken_compiler_is_named(tmp_path, monkeypatch):
     with pytest.raises(BuildError, match="compiling the status shim failed"):
         build(tmp_path / "x", names=("PIController",), shim="on")
     assert not (tmp_path / "x").exists()               # nothing half-built is left
+
+
+LOAD_CYCLES_SCRIPT = textwrap.dedent('''
+    import json, sys
+    from cosim.fmu import FMUFile, Slave
+
+    def loaded():
+        with open("/proc/self/maps") as f:
+            return sorted({line.split(None, 5)[5].strip() for line in f
+                           if len(line.split(None, 5)) == 6 and "_pythonfmu.so" in line})
+
+    peak = 0
+    for i in range(12):            # every FMUFile is a new extraction folder, a new path
+        fmu = FMUFile(sys.argv[1])
+        s = Slave(fmu, f"m{i}")
+        s.setup(0.0)
+        s.enter_initialization()
+        s.exit_initialization()
+        s.do_step(0.0, 0.01)
+        peak = max(peak, len(loaded()))
+        s.free()
+        fmu.close()
+    print(json.dumps({"peak": peak, "after": len(loaded())}))
+''')
+
+
+def test_pythonfmus_binary_is_unloaded_with_the_last_instance(fmus_dir, tmp_path):
+    """Each extraction of an FMU is a new path: without unloading, every load would leave a
+    copy of pythonfmu's binary (and its Python state) in the host. As with pythonfmu alone,
+    at most the first copy stays (pythonfmu's first load cannot be unloaded)."""
+    script = tmp_path / "cycles.py"
+    script.write_text(LOAD_CYCLES_SCRIPT)
+    run = subprocess.run([sys.executable, str(script), str(fmus_dir / "DCMotor.fmu")],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    counts = json.loads(run.stdout.strip().splitlines()[-1])
+    assert counts["peak"] <= 2 and counts["after"] <= 1, counts

@@ -30,6 +30,7 @@
 
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -81,6 +82,13 @@ static struct {
     fmi2GetBooleanStatusTYPE *getBooleanStatus;
     fmi2GetStringStatusTYPE *getStringStatus;
 } inner;
+
+/* pythonfmu's binary is loaded with the first live instance and unloaded with the last, as a
+ * host that loads the FMU binary directly would (fmpy dlcloses it after fmi2FreeInstance):
+ * every extraction of the FMU is a new path, so keeping it would pile up copies of it. An
+ * instance sealed after fmi2Fatal is never freed, so its copy is never unloaded. */
+static pthread_mutex_t inner_lock = PTHREAD_MUTEX_INITIALIZER;
+static size_t n_live;               /* instances that hold the inner library (under the lock) */
 
 /* Make the Python C API available to pythonfmu's binary in a host that has no Python: the
  * library named by $EMC_FMU_LIBPYTHON, else the first libpython 3 found by the dynamic linker.
@@ -186,6 +194,16 @@ static const char *load_inner(char *why, size_t n) {
     }
     inner.handle = h;
     return NULL;
+}
+
+/* One instance no longer needs the inner library: unload it with the last one. */
+static void release_inner(void) {
+    pthread_mutex_lock(&inner_lock);
+    if (n_live > 0 && --n_live == 0 && inner.handle) {
+        dlclose(inner.handle);
+        memset(&inner, 0, sizeof inner);
+    }
+    pthread_mutex_unlock(&inner_lock);
 }
 
 /* ------------------------------------------------------------------ one instance */
@@ -357,15 +375,20 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     Instance *s;
 
     if (!functions) return NULL;  /* nothing to report with */
+    pthread_mutex_lock(&inner_lock);
     if (load_inner(why, sizeof why)) {
+        pthread_mutex_unlock(&inner_lock);
         if (functions->logger)
             functions->logger(functions->componentEnvironment, name, fmi2Fatal, "logStatusFatal",
                               "%s", why);
         return NULL;
     }
+    n_live++;
+    pthread_mutex_unlock(&inner_lock);
     s = (Instance *)calloc(1, sizeof *s);
     if (!s || !(s->name = strdup(name))) {
         free(s);
+        release_inner();
         if (functions->logger)
             functions->logger(functions->componentEnvironment, name, fmi2Fatal, "logStatusFatal",
                               "out of memory");
@@ -382,6 +405,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     if (!s->inner) {
         free(s->name);
         free(s);
+        release_inner();
         return NULL;
     }
     return s;
@@ -390,8 +414,12 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
 FMI2_Export void fmi2FreeInstance(fmi2Component c) {
     Instance *s = (Instance *)c;
     if (!s) return;
-    if (!s->fatal) inner.freeInstance(s->inner);
-    /* after fmi2Fatal pythonfmu's instance is abandoned: freeing it can crash the host */
+    if (!s->fatal) {
+        inner.freeInstance(s->inner);
+        release_inner();
+    }
+    /* after fmi2Fatal pythonfmu's instance is abandoned (freeing it can crash the host), and
+       its library stays loaded */
     free_categories(s);
     free(s->name);
     free(s);
