@@ -392,3 +392,35 @@ def test_pythonfmus_binary_is_unloaded_with_the_last_instance(fmus_dir, tmp_path
     assert run.returncode == 0, run.stderr
     counts = json.loads(run.stdout.strip().splitlines()[-1])
     assert counts["peak"] <= 2 and counts["after"] <= 1, counts
+
+
+EXIT_SCRIPT = textwrap.dedent('''
+    import sys
+    from pathlib import Path
+    from cosim.fmu import FMUFile, Slave
+    d = Path(sys.argv[1])
+    for i in range(150):
+        files = [FMUFile(d / "EMCController.fmu"), FMUFile(d / "DCMotor.fmu")]
+        slaves = [Slave(f, f"x{i}") for f in files]
+        for s in slaves:
+            s.setup(0.0)
+            s.enter_initialization()
+            s.exit_initialization()
+            s.do_step(0.0, 0.01)
+        for s in slaves:
+            s.free()
+        for f in files:
+            f.close()
+    print("done")
+''')
+
+
+def test_a_host_that_loaded_the_fmus_many_times_exits_cleanly(fmus_dir, tmp_path):
+    """Regression: with every extraction's copy of pythonfmu's binary kept loaded, a process
+    that had loaded the FMUs 150 times aborted at exit ("corrupted double-linked list", 6 runs
+    of 6 with the first version of the shim)."""
+    script = tmp_path / "exit.py"
+    script.write_text(EXIT_SCRIPT)
+    run = subprocess.run([sys.executable, str(script), str(fmus_dir)], capture_output=True,
+                         text=True, timeout=300)
+    assert (run.returncode, run.stdout.strip()) == (0, "done"), run.stderr[-2000:]
