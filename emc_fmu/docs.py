@@ -24,8 +24,8 @@ ABOUT = {
         " internal model; anti-windup at the supply limit. One instance per wheel."),
     "PIController": (
         "The paper's PI baseline: fixed gains, integral over the real elapsed interval,"
-        " sample-and-hold command, anti-windup at the supply limit; a lost measurement holds the"
-        " previous command."),
+        " sample-and-hold command, anti-windup by conditional integration at the supply limit;"
+        " a lost measurement is replaced by the last one received (what a networked PI sees)."),
     "DCMotor": (
         "DC motor: armature and mechanics (τm τa ω'' + τm ω' + ω = V/k'v) integrated in closed"
         " form over any step with the input held, Coulomb friction with exact stick/slip"
