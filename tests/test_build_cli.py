@@ -35,3 +35,21 @@ def test_unknown_fmu_is_refused(tmp_path):
     with pytest.raises(SystemExit):
         main(["build", "--only", "Motor"])
     assert not list(tmp_path.iterdir())
+
+
+def test_the_shim_option_of_the_command(tmp_path, capsys, monkeypatch):
+    from emc_fmu import statusshim
+    from emc_fmu.build import build_info
+
+    assert main(["build", "--out", str(tmp_path / "on"), "--only", "PIController", "--shim", "on"]) == 0
+    assert build_info(tmp_path / "on" / "PIController.fmu")["status_shim"] == ["linux64"]
+    assert main(["build", "--out", str(tmp_path / "off"), "--only", "PIController", "--shim", "off"]) == 0
+    assert build_info(tmp_path / "off" / "PIController.fmu")["status_shim"] == []
+    capsys.readouterr()
+    monkeypatch.setattr(statusshim, "find_compiler", lambda: None)
+    assert main(["build", "--out", str(tmp_path / "auto"), "--only", "PIController"]) == 0
+    err = capsys.readouterr().err
+    assert "emc-fmu: warning: FMUs built without the status shim: no C compiler found" in err
+    assert main(["build", "--out", str(tmp_path / "req"), "--only", "PIController", "--shim", "on"]) == 1
+    assert "emc-fmu: error: cannot build the status shim: no C compiler found" in capsys.readouterr().err
+    assert not (tmp_path / "req").exists()
