@@ -87,12 +87,22 @@ def variable_types(model_description: bytes) -> tuple[str, str]:
     return cs.get("modelIdentifier"), table
 
 
-def compile_shim(model_identifier: str, types: str, dest: Path) -> Path:
-    """Compile the shim for ``model_identifier`` whose value references 0, 1, ... have the
-    types ``types`` (see :func:`variable_types`) into the shared library ``dest``."""
-    if not model_identifier.isidentifier() or any(ch not in "RIBS-" for ch in types):
+def model_guid(model_description: bytes) -> str:
+    """The guid of a modelDescription.xml (the shim's fmi2Instantiate checks it)."""
+    guid = ET.fromstring(model_description).get("guid")
+    if not guid:
+        raise BuildError("modelDescription.xml has no guid")
+    return guid
+
+
+def compile_shim(model_identifier: str, types: str, guid: str, dest: Path) -> Path:
+    """Compile the shim for ``model_identifier`` with ``guid``, whose value references 0, 1, ...
+    have the types ``types`` (see :func:`variable_types`), into the shared library ``dest``."""
+    if (not model_identifier.isidentifier() or any(ch not in "RIBS-" for ch in types)
+            or not guid or any(not (ch.isalnum() or ch in "{}-") for ch in guid)):
         raise BuildError(f"compile_shim: model_identifier = {model_identifier!r}, types ="
-                         f" {types[:40]!r}: expected a C identifier and letters of 'RIBS-'")
+                         f" {types[:40]!r}, guid = {guid!r}: expected a C identifier, letters of"
+                         " 'RIBS-' and a guid of letters, digits, '-', '{' and '}'")
     cc = find_compiler()
     if cc is None:
         raise BuildError("no C compiler found for the status shim (install gcc, or set CC)")
@@ -100,6 +110,7 @@ def compile_shim(model_identifier: str, types: str, dest: Path) -> Path:
                 "-fvisibility=hidden", f"-I{SHIM_DIR / 'include'}",
                 f'-DEMC_INNER_LIBRARY="{inner_library(model_identifier)}"',
                 f'-DEMC_VARIABLE_TYPES="{types}"', f'-DEMC_MODEL_NAME="{model_identifier}"',
+                f'-DEMC_GUID="{guid}"',
                 "-pthread", "-o", str(dest), str(SHIM_SOURCE), "-ldl"]
     try:
         run = subprocess.run(cmd, capture_output=True, text=True)
@@ -118,7 +129,9 @@ def add_status_shim(fmu: str | Path) -> Path:
     try:
         with zipfile.ZipFile(fmu) as z:
             names = z.namelist()
-            ident, types = variable_types(z.read("modelDescription.xml"))
+            xml = z.read("modelDescription.xml")
+            ident, types = variable_types(xml)
+            guid = model_guid(xml)
     except (OSError, KeyError, zipfile.BadZipFile) as exc:
         raise BuildError(f"{fmu}: not a readable FMU ({exc})") from None
     binary = f"binaries/{SHIM_PLATFORM}/{ident}.so"
@@ -128,7 +141,7 @@ def add_status_shim(fmu: str | Path) -> Path:
     if binary not in names:
         raise BuildError(f"{fmu}: has no {binary} to put the status shim in front of")
     with tempfile.TemporaryDirectory(prefix="emc_fmu_shim_") as tmp:
-        shim = compile_shim(ident, types, Path(tmp) / f"{ident}.so").read_bytes()
+        shim = compile_shim(ident, types, guid, Path(tmp) / f"{ident}.so").read_bytes()
         out = Path(tmp) / fmu.name
         with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zout:
             for item in zin.infolist():

@@ -62,6 +62,8 @@ def test_a_c_host_runs_the_motor_fmu_and_gets_fmi2Error_for_bad_calls(c_host, mo
     run = run_host(c_host, motor_dir, env)
     assert run.returncode == 0, run.stderr
     lines = run.stdout.splitlines()
+    assert lines[:2] == ["cycle 0 ok", "cycle 1 ok"]     # Python released and started again
+    lines = lines[2:]
     rows = [tuple(map(float, line.split())) for line in lines[:N_STEPS]]
     plain, t = DCMotor(MotorParams()), 0.0
     for k, (t_fmu, omega) in enumerate(rows):

@@ -49,6 +49,15 @@ class MasterCallError(Exception):
     """A call of the master that the FMU refuses (the state is left unchanged)."""
 
 
+class _InvalidState:
+    """What fmi2DeSerializeFMUstate makes of bytes that are no state of this FMU: pythonfmu
+    calls the static deserializer without the instance, and an exception there would be
+    fmi2Fatal. fmi2SetFMUstate refuses it, naming why."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
+
+
 class ModelSlave(Fmi2Slave):
     """Base of the four FMUs. A subclass sets ``INTERFACE`` (a table of
     :class:`~.interface.Var`), ``OUTPUTS`` (FMI output name -> model attribute) and implements
@@ -186,6 +195,9 @@ class ModelSlave(Fmi2Slave):
         return copy.deepcopy({k: getattr(self, k) for k in self._STATE})
 
     def _set_fmu_state(self, state):
+        if isinstance(state, _InvalidState):
+            self._error(f"setFMUstate refused: {state.reason}")
+            return
         try:
             for k, v in copy.deepcopy(state).items():
                 setattr(self, k, v)
@@ -199,4 +211,14 @@ class ModelSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        return pickle.loads(data)
+        # Only bytes this FMU serialised are states: unpickling runs code named in the data, so
+        # never deserialise state bytes from a source you would not run code from.
+        try:
+            state = pickle.loads(data)
+        except Exception as exc:
+            return _InvalidState(f"the {len(data)} bytes are not a serialised state of this FMU"
+                                 f" ({type(exc).__name__}: {exc})")
+        if not (isinstance(state, dict) and set(state) == set(ModelSlave._STATE)):
+            return _InvalidState(f"the {len(data)} bytes hold a {type(state).__name__}, not a"
+                                 " serialised state of this FMU")
+        return state

@@ -25,6 +25,7 @@
  *   EMC_VARIABLE_TYPES  one letter per value reference 0, 1, ...: R(eal) I(nteger) B(oolean)
  *                       S(tring), '-' for none
  *   EMC_MODEL_NAME      model identifier, for messages
+ *   EMC_GUID            the guid of its modelDescription.xml (fmi2Instantiate checks it)
  * Standard C and POSIX dlopen only.
  */
 
@@ -38,8 +39,9 @@
 
 #include "fmi2Functions.h"
 
-#if !defined(EMC_INNER_LIBRARY) || !defined(EMC_VARIABLE_TYPES) || !defined(EMC_MODEL_NAME)
-#error "define EMC_INNER_LIBRARY, EMC_VARIABLE_TYPES and EMC_MODEL_NAME"
+#if !defined(EMC_INNER_LIBRARY) || !defined(EMC_VARIABLE_TYPES) || !defined(EMC_MODEL_NAME) \
+    || !defined(EMC_GUID)
+#error "define EMC_INNER_LIBRARY, EMC_VARIABLE_TYPES, EMC_MODEL_NAME and EMC_GUID"
 #endif
 
 static const char VARIABLE_TYPES[] = EMC_VARIABLE_TYPES;
@@ -200,6 +202,13 @@ static const char *load_inner(char *why, size_t n) {
 static void release_inner(void) {
     pthread_mutex_lock(&inner_lock);
     if (n_live > 0 && --n_live == 0 && inner.handle) {
+        /* pythonfmu releases its Python state in a function it also runs at unload; the first
+           copy of its binary is never really unloaded, and at exit the C++ destructor of that
+           state runs before it: a use-after-free that aborted hosts at exit. Releasing the
+           state here, with the last instance, leaves nothing for exit to destroy twice. */
+        void (*finalize)(void);
+        *(void **)&finalize = dlsym(inner.handle, "finalizePythonInterpreter");
+        if (finalize) finalize();
         dlclose(inner.handle);
         memset(&inner, 0, sizeof inner);
     }
@@ -214,6 +223,7 @@ typedef struct {
     fmi2CallbackFunctions mine;     /* handed to pythonfmu: our logger, the host's memory */
     char *name;
     fmi2Status worst;               /* worst status logged during the current call */
+    int depth;                      /* > 0 while pythonfmu runs a call (re-entry from a logger) */
     int fatal;                      /* pythonfmu returned fmi2Fatal: never call it again */
     int logging;                    /* the host wants messages below fmi2Error */
     size_t n_categories;            /* ... of these categories only (0: all) */
@@ -238,16 +248,17 @@ static int wanted(const Instance *s, fmi2Status status, fmi2String category) {
     return 0;
 }
 
-/* Hand a formatted text to the host's printf-style logger unchanged: '%' doubled, no args. */
-static void forward(const Instance *s, fmi2Status status, fmi2String category, const char *text) {
+/* Hand a finished text to the host's printf-style logger unchanged: '%' doubled, no args. */
+static void emit(const fmi2CallbackFunctions *host, const char *name, fmi2Status status,
+                 fmi2String category, const char *text) {
     size_t n = 0, i, j;
     char *escaped;
-    if (!s->host.logger) return;
+    if (!host->logger) return;
     for (i = 0; text[i]; i++) n += text[i] == '%' ? 2 : 1;
     escaped = (char *)malloc(n + 1);
     if (!escaped) {
-        s->host.logger(s->host.componentEnvironment, s->name, status, category,
-                       "(message lost: out of memory)");
+        host->logger(host->componentEnvironment, name, status, category,
+                     "(message lost: out of memory)");
         return;
     }
     for (i = 0, j = 0; text[i]; i++) {
@@ -255,41 +266,54 @@ static void forward(const Instance *s, fmi2Status status, fmi2String category, c
         if (text[i] == '%') escaped[j++] = '%';
     }
     escaped[j] = '\0';
-    s->host.logger(s->host.componentEnvironment, s->name, status, category, escaped);
+    host->logger(host->componentEnvironment, name, status, category, escaped);
     free(escaped);
 }
 
-static void vlog(Instance *s, fmi2Status status, fmi2String category, const char *fmt, va_list ap) {
-    va_list copy;
-    int n;
-    char small[512], *text = small;
-    if (status > s->worst) s->worst = status;
-    if (!wanted(s, status, category)) return;
-    va_copy(copy, ap);
-    n = vsnprintf(small, sizeof small, fmt ? fmt : "", copy);
-    va_end(copy);
-    if (n < 0) {
-        forward(s, status, category, "(message could not be formatted)");
-        return;
-    }
-    if ((size_t)n >= sizeof small) {
-        text = (char *)malloc((size_t)n + 1);
-        if (text) vsnprintf(text, (size_t)n + 1, fmt, ap);
-        else text = small;  /* truncated rather than lost */
-    }
-    forward(s, status, category, text);
-    if (text != small) free(text);
+static void forward(const Instance *s, fmi2Status status, fmi2String category, const char *text) {
+    emit(&s->host, s->name, status, category, text);
 }
 
-/* The logger pythonfmu calls: componentEnvironment is the Instance. */
+/* Record a message and pass it on if the host wants it. */
+static void deliver(Instance *s, fmi2Status status, fmi2String category, const char *text) {
+    if (status > s->worst) s->worst = status;
+    if (wanted(s, status, category)) forward(s, status, category, text ? text : "");
+}
+
+/* The logger pythonfmu calls (componentEnvironment is the Instance). pythonfmu 0.7.0 passes the
+ * text of a message as the printf format, without arguments, so it is never formatted here: a
+ * Python exception text may hold "%s". Text whose every '%' is doubled (what emc_fmu's own
+ * messages do for printf) has the pairs undone; any other text is passed on as it is. */
 static void inner_logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
                          fmi2String category, fmi2String message, ...) {
-    va_list ap;
+    Instance *s = (Instance *)env;
+    const char *m = message ? message : "";
+    size_t i, j, n = strlen(m);
+    int paired = 1;
+    char *text;
     (void)instanceName;
-    if (!env) return;
-    va_start(ap, message);
-    vlog((Instance *)env, status, category, message, ap);
-    va_end(ap);
+    if (!s) return;
+    for (i = 0; i < n; i++) {
+        if (m[i] != '%') continue;
+        if (m[i + 1] == '%') i++;
+        else { paired = 0; break; }
+    }
+    if (!paired || !strchr(m, '%')) {
+        deliver(s, status, category, m);
+        return;
+    }
+    text = (char *)malloc(n + 1);
+    if (!text) {
+        deliver(s, status, category, m);
+        return;
+    }
+    for (i = 0, j = 0; i < n; i++) {
+        text[j++] = m[i];
+        if (m[i] == '%') i++;   /* skip the second of the pair */
+    }
+    text[j] = '\0';
+    deliver(s, status, category, text);
+    free(text);
 }
 
 /* A message of this library, with the instance name in front as the FMU's own messages have. */
@@ -313,17 +337,23 @@ static fmi2Status refuse(Instance *s, fmi2Status status, const char *fmt, ...) {
     if (s->fatal)                                                                            \
         return refuse(s, fmi2Fatal, "%s: %s refused: the instance returned fmi2Fatal earlier " \
                       "and cannot be used any more (free it)", s->name, call);               \
-    s->worst = fmi2OK
+    if (s->depth == 0) s->worst = fmi2OK
 
-/* The status of a forwarded call: fmi2Error if an error was logged during it, sealed on Fatal. */
+/* The status of a forwarded call: fmi2Error if an error was logged during it, sealed on Fatal.
+ * A call made from the host's logger while pythonfmu runs another (depth > 0) adds its messages
+ * to the outer call's and returns pythonfmu's own status. */
 static fmi2Status leave(Instance *s, fmi2Status status) {
-    if (status == fmi2Fatal || s->worst >= fmi2Fatal) {
+    s->depth--;
+    if (status == fmi2Fatal || (s->depth == 0 && s->worst >= fmi2Fatal)) {
         s->fatal = 1;
         return fmi2Fatal;
     }
-    if (s->worst >= fmi2Error && status < fmi2Error) return fmi2Error;
+    if (s->depth == 0 && s->worst >= fmi2Error && status < fmi2Error) return fmi2Error;
     return status;
 }
+
+/* Call pythonfmu: FORWARD(inner.doStep(s->inner, ...)). */
+#define FORWARD(expr) (s->depth++, leave(s, (expr)))
 
 #define MISSING(field, call)                                                                 \
     if (!inner.field) return refuse(s, fmi2Error, "%s: %s is not supported by this FMU",     \
@@ -366,22 +396,98 @@ FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
 FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
 
+/* A refusal of fmi2Instantiate, before there is an instance. */
+static fmi2Component refuse_instantiate(const fmi2CallbackFunctions *functions, const char *name,
+                                        fmi2Status status, const char *fmt, ...) {
+    char text[4400];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    emit(functions, name, status, status >= fmi2Fatal ? "logStatusFatal" : "logStatusError", text);
+    return NULL;
+}
+
+static int hex_value(char ch) {
+    if (ch >= '0' && ch <= '9') return ch - '0';
+    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
+    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
+    return -1;
+}
+
+/* The folder named by a resource location: a file URI (file:///p, file://localhost/p, file:/p,
+ * %XX decoded) or an absolute path (not decoded). Writes it to out (size n); 0 if neither. */
+static int resource_folder(const char *uri, char *out, size_t n) {
+    const char *p = uri;
+    size_t j = 0;
+    int is_uri = 1;
+    if (strncmp(p, "file://localhost/", 17) == 0) p += 16;
+    else if (strncmp(p, "file:///", 8) == 0) p += 7;
+    else if (strncmp(p, "file:/", 6) == 0) p += 5;
+    else is_uri = 0;            /* a plain path: taken as it is */
+    if (p[0] != '/') return 0;
+    for (; *p; p++) {
+        char ch = *p;
+        if (ch == '%' && is_uri) {
+            int hi = hex_value(p[1]), lo = hi < 0 ? -1 : hex_value(p[2]);
+            if (hi < 0 || lo < 0) return 0;
+            ch = (char)(hi * 16 + lo);
+            p += 2;
+        }
+        if (ch == '\0' || j + 1 >= n) return 0;
+        out[j++] = ch;
+    }
+    while (j > 1 && out[j - 1] == '/') j--;
+    out[j] = '\0';
+    return 1;
+}
+
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                                           fmi2String fmuGUID, fmi2String fmuResourceLocation,
                                           const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn) {
-    char why[4200];
+    char why[4200], folder[4096], uri[3 * 4096 + 8], probe[4200];
     const char *name = instanceName ? instanceName : "";
+    size_t i, j;
+    FILE *f;
     Instance *s;
 
     if (!functions) return NULL;  /* nothing to report with */
+    if (!instanceName || !*instanceName)
+        return refuse_instantiate(functions, name, fmi2Error, "fmi2Instantiate: instanceName = %s:"
+                                  " expected a non-empty string", instanceName ? "\"\"" : "NULL");
+    if (fmuType != fmi2CoSimulation)
+        return refuse_instantiate(functions, name, fmi2Error, "%s: fmi2Instantiate: fmuType = %d:"
+                                  " expected fmi2CoSimulation (%d): %s is a co-simulation FMU",
+                                  name, (int)fmuType, (int)fmi2CoSimulation, EMC_MODEL_NAME);
+    if (!fmuGUID || strcmp(fmuGUID, EMC_GUID) != 0)
+        return refuse_instantiate(functions, name, fmi2Error, "%s: fmi2Instantiate: fmuGUID = %s:"
+                                  " expected %s (the guid of this FMU's modelDescription.xml)",
+                                  name, fmuGUID ? fmuGUID : "NULL", EMC_GUID);
+    if (!fmuResourceLocation || !resource_folder(fmuResourceLocation, folder, sizeof folder))
+        return refuse_instantiate(functions, name, fmi2Error, "%s: fmi2Instantiate:"
+                                  " fmuResourceLocation = %s: expected a file URI of the FMU's"
+                                  " resources folder (file:///...)", name,
+                                  fmuResourceLocation ? fmuResourceLocation : "NULL");
+    snprintf(probe, sizeof probe, "%s/slavemodule.txt", folder);
+    if (strstr(folder, "%20") || !(f = fopen(probe, "r")))
+        return refuse_instantiate(functions, name, fmi2Error, "%s: fmi2Instantiate:"
+                                  " fmuResourceLocation = %s: %s is not this FMU's resources folder"
+                                  " (no readable slavemodule.txt)", name, fmuResourceLocation,
+                                  folder);
+    fclose(f);
+    /* pythonfmu strips "file://" and decodes "%20" only */
+    memcpy(uri, "file://", 7);
+    for (i = 0, j = 7; folder[i]; i++) {
+        if (folder[i] == ' ') { memcpy(uri + j, "%20", 3); j += 3; }
+        else uri[j++] = folder[i];
+    }
+    uri[j] = '\0';
+
     pthread_mutex_lock(&inner_lock);
     if (load_inner(why, sizeof why)) {
         pthread_mutex_unlock(&inner_lock);
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, name, fmi2Fatal, "logStatusFatal",
-                              "%s", why);
-        return NULL;
+        return refuse_instantiate(functions, name, fmi2Fatal, "%s", why);
     }
     n_live++;
     pthread_mutex_unlock(&inner_lock);
@@ -389,20 +495,21 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     if (!s || !(s->name = strdup(name))) {
         free(s);
         release_inner();
-        if (functions->logger)
-            functions->logger(functions->componentEnvironment, name, fmi2Fatal, "logStatusFatal",
-                              "out of memory");
-        return NULL;
+        return refuse_instantiate(functions, name, fmi2Fatal, "%s: out of memory", name);
     }
     s->host = *functions;
     s->mine = *functions;
     s->mine.logger = inner_logger;
+    s->mine.stepFinished = NULL;        /* no asynchronous doStep */
     s->mine.componentEnvironment = s;
     s->logging = loggingOn != fmi2False;
     /* always on inside: pythonfmu would drop the error messages otherwise */
-    s->inner = inner.instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine,
-                                 visible, fmi2True);
-    if (!s->inner) {
+    s->inner = inner.instantiate(instanceName, fmuType, fmuGUID, uri, &s->mine, visible, fmi2True);
+    /* pythonfmu hands over what the slave's __init__ logged only at its next call into Python:
+       make one (an empty getReal) so that an error there fails fmi2Instantiate, not a later call */
+    if (s->inner && inner.getReal) inner.getReal(s->inner, NULL, 0, NULL);
+    if (!s->inner || s->worst >= fmi2Error) {
+        if (s->inner) inner.freeInstance(s->inner);
         free(s->name);
         free(s);
         release_inner();
@@ -447,7 +554,7 @@ FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingO
         }
     }
     /* pythonfmu keeps logging everything to us; the filter above is ours */
-    return inner.setDebugLogging ? leave(s, inner.setDebugLogging(s->inner, fmi2True, 0, NULL))
+    return inner.setDebugLogging ? FORWARD(inner.setDebugLogging(s->inner, fmi2True, 0, NULL))
                                  : fmi2OK;
 }
 
@@ -456,7 +563,7 @@ FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranc
                                            fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     ENTER(c, "fmi2SetupExperiment");
     MISSING(setupExperiment, "fmi2SetupExperiment");
-    return leave(s, inner.setupExperiment(s->inner, toleranceDefined, tolerance, startTime,
+    return FORWARD(inner.setupExperiment(s->inner, toleranceDefined, tolerance, startTime,
                                           stopTimeDefined, stopTime));
 }
 
@@ -464,14 +571,27 @@ FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranc
     FMI2_Export fmi2Status fn(fmi2Component c) {                                             \
         ENTER(c, #fn);                                                                       \
         MISSING(field, #fn);                                                                 \
-        return leave(s, inner.field(s->inner));                                              \
+        return FORWARD(inner.field(s->inner));                                              \
     }
 
 FORWARD0(fmi2EnterInitializationMode, enterInitializationMode)
 FORWARD0(fmi2ExitInitializationMode, exitInitializationMode)
 FORWARD0(fmi2Terminate, terminate)
-FORWARD0(fmi2Reset, reset)
 FORWARD0(fmi2CancelStep, cancelStep)
+
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c) {
+    fmi2Status status;
+    ENTER(c, "fmi2Reset");
+    MISSING(reset, "fmi2Reset");
+    s->depth++;
+    status = inner.reset(s->inner);
+    /* reset runs the slave's __init__ again: have pythonfmu hand over what it logged */
+    if (status < fmi2Error && inner.getReal) {
+        fmi2Status flushed = inner.getReal(s->inner, NULL, 0, NULL);
+        if (flushed > status) status = flushed;
+    }
+    return leave(s, status);
+}
 
 #define GETSET(fn, field, letter, ctype)                                                     \
     FMI2_Export fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,    \
@@ -482,7 +602,7 @@ FORWARD0(fmi2CancelStep, cancelStep)
         checked = check_vrs(s, #fn, letter, vr, nvr, value);                                 \
         if (checked != fmi2OK) return checked;                                               \
         if (nvr == 0) return fmi2OK;                                                         \
-        return leave(s, inner.field(s->inner, vr, nvr, value));                              \
+        return FORWARD(inner.field(s->inner, vr, nvr, value));                              \
     }
 
 GETSET(fmi2GetReal, getReal, 'R', fmi2Real)
@@ -492,27 +612,53 @@ GETSET(fmi2GetString, getString, 'S', fmi2String)
 GETSET(fmi2SetReal, setReal, 'R', const fmi2Real)
 GETSET(fmi2SetInteger, setInteger, 'I', const fmi2Integer)
 GETSET(fmi2SetBoolean, setBoolean, 'B', const fmi2Boolean)
-GETSET(fmi2SetString, setString, 'S', const fmi2String)
+
+FMI2_Export fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                     const fmi2String value[]) {
+    fmi2Status checked;
+    size_t i;
+    ENTER(c, "fmi2SetString");
+    MISSING(setString, "fmi2SetString");
+    checked = check_vrs(s, "fmi2SetString", 'S', vr, nvr, value);
+    if (checked != fmi2OK) return checked;
+    if (nvr == 0) return fmi2OK;
+    for (i = 0; i < nvr; i++)
+        if (!value[i])
+            return refuse(s, fmi2Error, "%s: fmi2SetString: value[%lu] = NULL for vr %u: expected a"
+                          " string", s->name, (unsigned long)i, vr[i]);
+    return FORWARD(inner.setString(s->inner, vr, nvr, value));
+}
 
 FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     ENTER(c, "fmi2GetFMUstate");
     MISSING(getFMUstate, "fmi2GetFMUstate");
     if (!FMUstate) return refuse(s, fmi2Error, "%s: fmi2GetFMUstate with FMUstate = NULL", s->name);
-    return leave(s, inner.getFMUstate(s->inner, FMUstate));
+    if (*FMUstate) {
+        /* a state copied earlier, to be updated: pythonfmu always makes a new one, so free it */
+        fmi2Status freed;
+        MISSING(freeFMUstate, "fmi2FreeFMUstate");
+        freed = FORWARD(inner.freeFMUstate(s->inner, FMUstate));
+        if (freed > fmi2Warning) return freed;
+        *FMUstate = NULL;
+    }
+    return FORWARD(inner.getFMUstate(s->inner, FMUstate));
 }
 
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     ENTER(c, "fmi2SetFMUstate");
     MISSING(setFMUstate, "fmi2SetFMUstate");
     if (!FMUstate) return refuse(s, fmi2Error, "%s: fmi2SetFMUstate with FMUstate = NULL", s->name);
-    return leave(s, inner.setFMUstate(s->inner, FMUstate));
+    return FORWARD(inner.setFMUstate(s->inner, FMUstate));
 }
 
 FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    fmi2Status status;
     ENTER(c, "fmi2FreeFMUstate");
     MISSING(freeFMUstate, "fmi2FreeFMUstate");
     if (!FMUstate || !*FMUstate) return fmi2OK;  /* nothing to free */
-    return leave(s, inner.freeFMUstate(s->inner, FMUstate));
+    status = FORWARD(inner.freeFMUstate(s->inner, FMUstate));
+    if (status <= fmi2Warning) *FMUstate = NULL;  /* as the standard asks; pythonfmu does not */
+    return status;
 }
 
 FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate,
@@ -522,17 +668,27 @@ FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate 
     if (!FMUstate || !size)
         return refuse(s, fmi2Error, "%s: fmi2SerializedFMUstateSize with a NULL FMUstate or size",
                       s->name);
-    return leave(s, inner.serializedFMUstateSize(s->inner, FMUstate, size));
+    return FORWARD(inner.serializedFMUstateSize(s->inner, FMUstate, size));
 }
 
 FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
                                              fmi2Byte serializedState[], size_t size) {
+    size_t needed = 0;
+    fmi2Status status;
     ENTER(c, "fmi2SerializeFMUstate");
     MISSING(serializeFMUstate, "fmi2SerializeFMUstate");
-    if (!FMUstate || (size > 0 && !serializedState))
+    MISSING(serializedFMUstateSize, "fmi2SerializedFMUstateSize");
+    if (!FMUstate || !serializedState)
         return refuse(s, fmi2Error, "%s: fmi2SerializeFMUstate with a NULL FMUstate or buffer",
                       s->name);
-    return leave(s, inner.serializeFMUstate(s->inner, FMUstate, serializedState, size));
+    /* pythonfmu copies `size` bytes whatever the state's size: give it exactly that size */
+    status = FORWARD(inner.serializedFMUstateSize(s->inner, FMUstate, &needed));
+    if (status > fmi2Warning) return status;
+    if (size < needed)
+        return refuse(s, fmi2Error, "%s: fmi2SerializeFMUstate: size = %lu: expected at least %lu"
+                      " bytes (fmi2SerializedFMUstateSize)", s->name, (unsigned long)size,
+                      (unsigned long)needed);
+    return FORWARD(inner.serializeFMUstate(s->inner, FMUstate, serializedState, needed));
 }
 
 FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
@@ -542,7 +698,7 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
     if (!FMUstate || (size > 0 && !serializedState))
         return refuse(s, fmi2Error, "%s: fmi2DeSerializeFMUstate with a NULL buffer or FMUstate",
                       s->name);
-    return leave(s, inner.deSerializeFMUstate(s->inner, serializedState, size, FMUstate));
+    return FORWARD(inner.deSerializeFMUstate(s->inner, serializedState, size, FMUstate));
 }
 
 FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c,
@@ -581,7 +737,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunication
                                   fmi2Real communicationStepSize,
                                   fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     ENTER(c, "fmi2DoStep");
-    return leave(s, inner.doStep(s->inner, currentCommunicationPoint, communicationStepSize,
+    return FORWARD(inner.doStep(s->inner, currentCommunicationPoint, communicationStepSize,
                                  noSetFMUStatePriorToCurrentPoint));
 }
 
@@ -590,7 +746,7 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunication
         ENTER(c, #fn);                                                                       \
         MISSING(field, #fn);                                                                 \
         if (!value) return refuse(s, fmi2Error, "%s: " #fn " with value = NULL", s->name);   \
-        return leave(s, inner.field(s->inner, kind, value));                                 \
+        return FORWARD(inner.field(s->inner, kind, value));                                 \
     }
 
 STATUS(fmi2GetStatus, getStatus, fmi2Status)

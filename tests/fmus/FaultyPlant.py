@@ -1,9 +1,12 @@
 """A first-order plant FMU for fault-injection tests: from ``fail_at`` (s) on, doStep fails
 the way ``mode`` says: 1 = fmi2Discard with an error log line, 2 = a Python exception
 (pythonfmu: fmi2Fatal), 3 = NaN output, 4 = a slow step (``delay`` seconds of sleep),
-5 = as 1, and before that an info (fmi2OK, category logAll) and a warning message every step."""
+5 = as 1, and before that an info (fmi2OK, category logAll) and a warning message every step,
+6 = as 2 with printf directives in the exception text. With the environment variable
+FAULTY_INIT_ERROR set, __init__ logs an error-level message."""
 
 import math
+import os
 import time
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -30,6 +33,8 @@ class FaultyPlant(Fmi2Slave):
                                        variability=Fmi2Variability.fixed))
         self.register_variable(Real("delay", causality=Fmi2Causality.parameter,
                                     variability=Fmi2Variability.fixed))
+        if os.environ.get("FAULTY_INIT_ERROR"):
+            self.log(f"injected init error: {os.environ['FAULTY_INIT_ERROR']}", Fmi2Status.error)
 
     def do_step(self, current_time, step_size):
         if self.mode == 5:
@@ -41,6 +46,8 @@ class FaultyPlant(Fmi2Slave):
                 return False
             if self.mode == 2:
                 raise RuntimeError(f"injected exception at t = {current_time}")
+            if self.mode == 6:
+                raise RuntimeError(f"injected exception 100% %s%s%n%d at t = {current_time}")
             if self.mode == 3:
                 self.omega_meas = math.nan
                 return True

@@ -2,7 +2,9 @@
  *
  *   c_host UNZIPPED_FMU_DIR MODEL_IDENTIFIER GUID VR_IN VR_OUT N_STEPS
  *
- * Loads binaries/linux64/<MODEL_IDENTIFIER>.so, instantiates it, sets input VR_IN = 6.0 and
+ * Loads binaries/linux64/<MODEL_IDENTIFIER>.so; twice instantiates it, initializes it, makes one
+ * step and frees it, printing "cycle K ok" (the last free releases Python in a C host, the next
+ * instantiate starts it again); then instantiates it, sets input VR_IN = 6.0 and
  * steps N_STEPS irregular steps (h cycles 5, 10, 15, 20 ms), printing "t value" of VR_OUT after each
  * step; then makes a bad call (doStep at the wrong time) and prints "bad-doStep STATUS", an
  * unknown value reference ("bad-vr STATUS"), frees the instance and prints "freed".
@@ -53,6 +55,7 @@ int main(int argc, char **argv) {
     lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 2; }
     {
+        int cycle;
         GET(fmi2InstantiateTYPE, fmi2Instantiate)
         GET(fmi2SetupExperimentTYPE, fmi2SetupExperiment)
         GET(fmi2EnterInitializationModeTYPE, fmi2EnterInitializationMode)
@@ -63,6 +66,16 @@ int main(int argc, char **argv) {
         GET(fmi2TerminateTYPE, fmi2Terminate)
         GET(fmi2FreeInstanceTYPE, fmi2FreeInstance)
 
+        for (cycle = 0; cycle < 2; cycle++) {
+            c = fmi2Instantiate("cycle", fmi2CoSimulation, argv[3], resources, &cb, fmi2False,
+                                fmi2False);
+            if (!c) { fprintf(stderr, "cycle %d: fmi2Instantiate returned NULL\n", cycle); return 2; }
+            if (fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) == fmi2OK &&
+                fmi2EnterInitializationMode(c) == fmi2OK && fmi2ExitInitializationMode(c) == fmi2OK &&
+                fmi2DoStep(c, 0.0, 0.01, fmi2True) == fmi2OK)
+                printf("cycle %d ok\n", cycle);
+            fmi2FreeInstance(c);
+        }
         c = fmi2Instantiate("c_host", fmi2CoSimulation, argv[3], resources, &cb, fmi2False,
                             fmi2False);
         if (!c) { fprintf(stderr, "fmi2Instantiate returned NULL\n"); return 2; }
