@@ -36,7 +36,8 @@ from pathlib import Path
 from . import __version__
 from .fmi.interface import INTERFACES
 from .modeldescription import complete
-from .statusshim import SHIM_DIR, SHIM_PLATFORM, BuildError, add_status_shim, shim_unavailable
+from .statusshim import (SHIM_DIR, SHIM_PLATFORM, BuildError, add_status_shim, rewrite_zip,
+                         shim_unavailable)
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 FMU_NAMES = tuple(INTERFACES)
@@ -122,16 +123,13 @@ def _finish(fmu: Path, name: str, digest: str, shim: bool) -> None:
             "pythonfmu_version": _pythonfmu_version(),
             "status_shim": [SHIM_PLATFORM] if shim else [],
             "built": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    tmp = fmu.with_suffix(".tmp")
-    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                data = complete(data, INTERFACES[name], header=header,
-                                default_experiment=DEFAULT_EXPERIMENT)
-            zout.writestr(item, data, compress_type=zipfile.ZIP_DEFLATED)
-        zout.writestr(BUILD_INFO, json.dumps(info, indent=1))
-    tmp.replace(fmu)
+    def edit(item, data):
+        if item.filename == "modelDescription.xml":
+            data = complete(data, INTERFACES[name], header=header,
+                            default_experiment=DEFAULT_EXPERIMENT)
+        return [(item, data)]
+
+    rewrite_zip(fmu, edit, extra=((BUILD_INFO, json.dumps(info, indent=1).encode()),))
 
 
 def _slave_description(name: str) -> str:

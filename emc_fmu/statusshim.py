@@ -39,6 +39,24 @@ class BuildError(RuntimeError):
     """The FMUs could not be built."""
 
 
+def rewrite_zip(path: Path, edit, extra: tuple[tuple[str, bytes], ...] = ()) -> None:
+    """Rewrite the zip ``path``: each entry becomes the ``(ZipInfo, bytes)`` pairs that
+    ``edit(info, data)`` returns, then the ``extra`` ``(name, bytes)`` entries are added. The
+    file is replaced only once the new one is complete."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with zipfile.ZipFile(path) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                for info, data in edit(item, zin.read(item.filename)):
+                    zout.writestr(info, data, compress_type=zipfile.ZIP_DEFLATED)
+            for name, data in extra:
+                zout.writestr(name, data, compress_type=zipfile.ZIP_DEFLATED)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    tmp.replace(path)
+
+
 def find_compiler() -> list[str] | None:
     """The C compiler command: ``$CC`` (may carry flags), else ``cc`` or ``gcc`` on the PATH."""
     env = os.environ.get("CC", "").strip()
@@ -142,15 +160,13 @@ def add_status_shim(fmu: str | Path) -> Path:
         raise BuildError(f"{fmu}: has no {binary} to put the status shim in front of")
     with tempfile.TemporaryDirectory(prefix="emc_fmu_shim_") as tmp:
         shim = compile_shim(ident, types, guid, Path(tmp) / f"{ident}.so").read_bytes()
-        out = Path(tmp) / fmu.name
-        with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zout:
-            for item in zin.infolist():
-                data = zin.read(item.filename)
-                if item.filename == binary:
-                    renamed = zipfile.ZipInfo(moved, item.date_time)
-                    renamed.external_attr = item.external_attr
-                    zout.writestr(renamed, data, compress_type=zipfile.ZIP_DEFLATED)
-                    data = shim
-                zout.writestr(item, data, compress_type=zipfile.ZIP_DEFLATED)
-        shutil.move(str(out), fmu)
+
+    def edit(item, data):
+        if item.filename != binary:
+            return [(item, data)]
+        renamed = zipfile.ZipInfo(moved, item.date_time)
+        renamed.external_attr = item.external_attr
+        return [(renamed, data), (item, shim)]
+
+    rewrite_zip(fmu, edit)
     return fmu

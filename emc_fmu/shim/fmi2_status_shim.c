@@ -26,7 +26,7 @@
  *                       S(tring), '-' for none
  *   EMC_MODEL_NAME      model identifier, for messages
  *   EMC_GUID            the guid of its modelDescription.xml (fmi2Instantiate checks it)
- * Standard C and POSIX dlopen only.
+ * Standard C, POSIX dlopen and pthread only.
  */
 
 #define _GNU_SOURCE
@@ -73,9 +73,6 @@ static struct {
     fmi2SerializedFMUstateSizeTYPE *serializedFMUstateSize;
     fmi2SerializeFMUstateTYPE *serializeFMUstate;
     fmi2DeSerializeFMUstateTYPE *deSerializeFMUstate;
-    fmi2GetDirectionalDerivativeTYPE *getDirectionalDerivative;
-    fmi2SetRealInputDerivativesTYPE *setRealInputDerivatives;
-    fmi2GetRealOutputDerivativesTYPE *getRealOutputDerivatives;
     fmi2DoStepTYPE *doStep;
     fmi2CancelStepTYPE *cancelStep;
     fmi2GetStatusTYPE *getStatus;
@@ -177,9 +174,6 @@ static const char *load_inner(char *why, size_t n) {
     LOAD(serializedFMUstateSize, fmi2SerializedFMUstateSize);
     LOAD(serializeFMUstate, fmi2SerializeFMUstate);
     LOAD(deSerializeFMUstate, fmi2DeSerializeFMUstate);
-    LOAD(getDirectionalDerivative, fmi2GetDirectionalDerivative);
-    LOAD(setRealInputDerivatives, fmi2SetRealInputDerivatives);
-    LOAD(getRealOutputDerivatives, fmi2GetRealOutputDerivatives);
     LOAD(doStep, fmi2DoStep);
     LOAD(cancelStep, fmi2CancelStep);
     LOAD(getStatus, fmi2GetStatus);
@@ -188,7 +182,7 @@ static const char *load_inner(char *why, size_t n) {
     LOAD(getBooleanStatus, fmi2GetBooleanStatus);
     LOAD(getStringStatus, fmi2GetStringStatus);
 #undef LOAD
-    if (!inner.instantiate || !inner.freeInstance || !inner.doStep) {
+    if (!inner.instantiate || !inner.freeInstance || !inner.doStep || !inner.getReal) {
         snprintf(why, n, "%s does not export the FMI 2.0 co-simulation functions", path);
         dlclose(h);
         memset(&inner, 0, sizeof inner);
@@ -270,14 +264,10 @@ static void emit(const fmi2CallbackFunctions *host, const char *name, fmi2Status
     free(escaped);
 }
 
-static void forward(const Instance *s, fmi2Status status, fmi2String category, const char *text) {
-    emit(&s->host, s->name, status, category, text);
-}
-
 /* Record a message and pass it on if the host wants it. */
 static void deliver(Instance *s, fmi2Status status, fmi2String category, const char *text) {
     if (status > s->worst) s->worst = status;
-    if (wanted(s, status, category)) forward(s, status, category, text ? text : "");
+    if (wanted(s, status, category)) emit(&s->host, s->name, status, category, text);
 }
 
 /* The logger pythonfmu calls (componentEnvironment is the Instance). pythonfmu 0.7.0 passes the
@@ -289,21 +279,13 @@ static void inner_logger(fmi2ComponentEnvironment env, fmi2String instanceName, 
     Instance *s = (Instance *)env;
     const char *m = message ? message : "";
     size_t i, j, n = strlen(m);
-    int paired = 1;
+    int doubled = 1;
     char *text;
     (void)instanceName;
     if (!s) return;
-    for (i = 0; i < n; i++) {
-        if (m[i] != '%') continue;
-        if (m[i + 1] == '%') i++;
-        else { paired = 0; break; }
-    }
-    if (!paired || !strchr(m, '%')) {
-        deliver(s, status, category, m);
-        return;
-    }
-    text = (char *)malloc(n + 1);
-    if (!text) {
+    for (i = 0; i < n && doubled; i++)
+        if (m[i] == '%') doubled = m[++i] == '%';
+    if (!doubled || !strchr(m, '%') || !(text = (char *)malloc(n + 1))) {
         deliver(s, status, category, m);
         return;
     }
@@ -325,8 +307,7 @@ static fmi2Status refuse(Instance *s, fmi2Status status, const char *fmt, ...) {
     va_start(ap, fmt);
     vsnprintf(text, sizeof text, fmt, ap);
     va_end(ap);
-    if (status > s->worst) s->worst = status;
-    if (wanted(s, status, category)) forward(s, status, category, text);
+    deliver(s, status, category, text);
     return status;
 }
 
@@ -442,6 +423,13 @@ static int resource_folder(const char *uri, char *out, size_t n) {
     return 1;
 }
 
+/* pythonfmu hands over what the slave's __init__ logged only at its next call into Python: make
+ * one (an empty getReal), so that an error there fails fmi2Instantiate or fmi2Reset rather than
+ * the host's next, innocent call. */
+static fmi2Status hand_over_init_messages(Instance *s) {
+    return inner.getReal(s->inner, NULL, 0, NULL);
+}
+
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                                           fmi2String fmuGUID, fmi2String fmuResourceLocation,
                                           const fmi2CallbackFunctions *functions,
@@ -505,9 +493,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     s->logging = loggingOn != fmi2False;
     /* always on inside: pythonfmu would drop the error messages otherwise */
     s->inner = inner.instantiate(instanceName, fmuType, fmuGUID, uri, &s->mine, visible, fmi2True);
-    /* pythonfmu hands over what the slave's __init__ logged only at its next call into Python:
-       make one (an empty getReal) so that an error there fails fmi2Instantiate, not a later call */
-    if (s->inner && inner.getReal) inner.getReal(s->inner, NULL, 0, NULL);
+    if (s->inner) hand_over_init_messages(s);
     if (!s->inner || s->worst >= fmi2Error) {
         if (s->inner) inner.freeInstance(s->inner);
         free(s->name);
@@ -584,11 +570,10 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c) {
     ENTER(c, "fmi2Reset");
     MISSING(reset, "fmi2Reset");
     s->depth++;
-    status = inner.reset(s->inner);
-    /* reset runs the slave's __init__ again: have pythonfmu hand over what it logged */
-    if (status < fmi2Error && inner.getReal) {
-        fmi2Status flushed = inner.getReal(s->inner, NULL, 0, NULL);
-        if (flushed > status) status = flushed;
+    status = inner.reset(s->inner);                     /* runs the slave's __init__ again */
+    if (status < fmi2Error) {
+        fmi2Status handed = hand_over_init_messages(s);
+        if (handed > status) status = handed;
     }
     return leave(s, status);
 }
