@@ -13,7 +13,8 @@
  *  - after fmi2Fatal the instance is sealed: every later call returns fmi2Fatal without
  *    touching pythonfmu, and fmi2FreeInstance releases only this library's part;
  *  - in a host without Python (a C/C++ tool) it loads libpython 3 first ($EMC_FMU_LIBPYTHON,
- *    else the newest the dynamic linker finds): pythonfmu's binary needs the Python C API.
+ *    else the newest the dynamic linker finds): pythonfmu's binary needs the Python C API;
+ *    and it starts the interpreter itself, for good (see "One interpreter for every FMU").
  *
  * Messages. pythonfmu drops every message when logging is off, so its instance always logs to
  * this library, which forwards to the host: messages of status fmi2Error or worse always (the
@@ -26,7 +27,7 @@
  *                       S(tring), '-' for none
  *   EMC_MODEL_NAME      model identifier, for messages
  *   EMC_GUID            the guid of its modelDescription.xml (fmi2Instantiate checks it)
- * Standard C, POSIX dlopen and pthread only.
+ * Standard C, POSIX dlopen, pthread and flockfile, and RTLD_DEFAULT (glibc, musl) only.
  */
 
 #define _GNU_SOURCE
@@ -80,6 +81,7 @@ static struct {
     fmi2GetIntegerStatusTYPE *getIntegerStatus;
     fmi2GetBooleanStatusTYPE *getBooleanStatus;
     fmi2GetStringStatusTYPE *getStringStatus;
+    void (*finalizePythonInterpreter)(void);
 } inner;
 
 /* pythonfmu's binary is loaded with the first live instance and unloaded with the last, as a
@@ -88,6 +90,86 @@ static struct {
  * instance sealed after fmi2Fatal is never freed, so its copy is never unloaded. */
 static pthread_mutex_t inner_lock = PTHREAD_MUTEX_INITIALIZER;
 static size_t n_live;               /* instances that hold the inner library (under the lock) */
+static size_t n_instantiating;      /* pythonfmu fmi2Instantiate calls running (under the lock) */
+
+/* One interpreter for every FMU.
+ *
+ * What pythonfmu 0.7.0's binary does (pythonfmu-export/src/pythonfmu/PySlaveInstance.cpp and
+ * PyState.hpp): its first fmi2Instantiate creates a static std::shared_ptr<PyState>; the
+ * PyState starts a worker thread that calls Py_Initialize() only if !Py_IsInitialized(), and
+ * only then, when the PyState is destroyed (finalizePythonInterpreter(), which it also runs
+ * from an __attribute__((destructor)) at unload), calls Py_Finalize() on that thread. If
+ * Python was already running, its worker ends at once and it never finalises anything. Every
+ * call, fmi2FreeInstance included, runs under PyGILState_Ensure.
+ *
+ * Each FMU has its own copy of that binary and of this library, loaded RTLD_LOCAL: they share
+ * no static. With two pythonfmu FMUs in a C host, the first instantiated started Python and
+ * owned it; freeing its last instance finalised Python under the other FMU's live instances,
+ * whose next call (PyGILState_Ensure -> PyThreadState_New(interp = NULL)) crashed the host.
+ *
+ * So in a host that has no running interpreter this library starts it before pythonfmu's
+ * binary looks (Py_InitializeEx(0), then PyEval_SaveThread so that pythonfmu's
+ * PyGILState_Ensure can take the GIL from any thread) and never finalises it. Every pythonfmu
+ * binary, of any FMU, then finds Python running and never finalises it either: nothing can
+ * pull the interpreter from under a live instance, whatever the order of the frees, and the
+ * process-wide place the FMUs agree on is the interpreter's own state, Py_IsInitialized(). The
+ * interpreter lives until the process exits, as in any Python host; Python is not torn down at
+ * exit (no Python code runs then). The alternatives were rejected: counting the instances of
+ * all FMUs needs shared state that RTLD_LOCAL copies do not have, and the FMU that started
+ * Python would have to keep its binary loaded (to finalise on its worker thread) after its
+ * last instance, i.e. pile up copies; and finalising then restarting Python is fragile in
+ * itself (extension modules that cannot be initialised twice).
+ *
+ * - In a Python host (fmpy) Python is running already: nothing is done, as before.
+ * - Py_InitializeEx(0) installs no signal handlers: a C host keeps its own SIGINT and SIGPIPE
+ *   (pythonfmu's Py_Initialize() would have replaced them).
+ * - Two FMUs instantiated for the first time at once from two threads must not both start
+ *   Python; their copies of this library share no mutex, but they share the C library's
+ *   stderr, whose FILE lock (flockfile) is process-wide and recursive: the start is done under
+ *   it, and Py_IsInitialized() is checked again inside.
+ * - pythonfmu's PyState, which then owns nothing (its worker ended at once), is destroyed
+ *   (finalizePythonInterpreter) as soon as no pythonfmu fmi2Instantiate of this FMU runs, see
+ *   drop_python_state: the static shared_ptr is empty whenever the host may exit, even with
+ *   live instances or an instance sealed after fmi2Fatal, so pythonfmu's exit path has nothing
+ *   to destroy twice (see release_python_state). Nothing else holds a PyState: createInstance gives
+ *   each instance a copy of its fmu_data made before it stores the PyState in its own copy.
+ * - A plain pythonfmu FMU (without this library) instantiated before ours in a C host starts
+ *   and owns Python itself and can still finalise it under our instances: out of our reach.
+ */
+static const char *ensure_python(char *why, size_t n) {
+    int (*is_initialized)(void);
+    void (*initialize_ex)(int);
+    void *(*save_thread)(void);
+    int running;
+
+    /* where pythonfmu's own undefined Py* symbols were bound: the global scope */
+    *(void **)&is_initialized = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (is_initialized && is_initialized()) return NULL;
+    *(void **)&initialize_ex = dlsym(RTLD_DEFAULT, "Py_InitializeEx");
+    *(void **)&save_thread = dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
+    if (!is_initialized || !initialize_ex || !save_thread) {
+        snprintf(why, n, "pythonfmu's binary %s is loaded but Py_IsInitialized, Py_InitializeEx"
+                 " or PyEval_SaveThread cannot be found in the process (a libpython 3 loaded"
+                 " RTLD_LOCAL?): preload libpython3.X.so.1.0 or set EMC_FMU_LIBPYTHON",
+                 EMC_INNER_LIBRARY);
+        return why;
+    }
+    flockfile(stderr);
+    running = is_initialized();
+    if (!running) {
+        initialize_ex(0);               /* aborts the host if Python cannot start, as
+                                           pythonfmu's own Py_Initialize() would */
+        running = is_initialized();
+        if (running) save_thread();     /* release the GIL; the thread state is never needed
+                                           again: Python is never finalised */
+    }
+    funlockfile(stderr);
+    if (!running) {
+        snprintf(why, n, "%s: Py_InitializeEx did not start Python", EMC_MODEL_NAME);
+        return why;
+    }
+    return NULL;
+}
 
 /* Make the Python C API available to pythonfmu's binary in a host that has no Python: the
  * library named by $EMC_FMU_LIBPYTHON, else the first libpython 3 found by the dynamic linker.
@@ -182,6 +264,7 @@ static const char *load_inner(char *why, size_t n) {
     LOAD(getBooleanStatus, fmi2GetBooleanStatus);
     LOAD(getStringStatus, fmi2GetStringStatus);
 #undef LOAD
+    *(void **)&inner.finalizePythonInterpreter = dlsym(h, "finalizePythonInterpreter");
     if (!inner.instantiate || !inner.freeInstance || !inner.doStep || !inner.getReal) {
         snprintf(why, n, "%s does not export the FMI 2.0 co-simulation functions", path);
         dlclose(h);
@@ -192,17 +275,33 @@ static const char *load_inner(char *why, size_t n) {
     return NULL;
 }
 
+/* pythonfmu releases its Python state (the static std::shared_ptr<PyState>) in
+ * finalizePythonInterpreter, which it also runs at unload (__attribute__((destructor))); the
+ * first copy of its binary is never really unloaded (its STB_GNU_UNIQUE symbols make it
+ * NODELETE), and at exit the C++ destructor of that shared_ptr runs first, from the exit
+ * handlers, then _dl_fini runs finalizePythonInterpreter on the destroyed shared_ptr: a
+ * use-after-free that aborted hosts at exit. Keeping the shared_ptr empty leaves nothing for
+ * exit to destroy twice. It never finalises Python: this library started Python before
+ * pythonfmu looked (ensure_python), or the host runs it, so no PyState owns it. Under the lock. */
+static void release_python_state(void) {
+    if (inner.finalizePythonInterpreter) inner.finalizePythonInterpreter();
+}
+
+/* A pythonfmu fmi2Instantiate of this FMU has returned: drop the PyState it made unless
+ * another one is running (createInstance reads and writes the shared_ptr under pythonfmu's own
+ * mutex, finalizePythonInterpreter without it: never both at once). */
+static void drop_python_state(void) {
+    pthread_mutex_lock(&inner_lock);
+    if (n_instantiating > 0 && --n_instantiating == 0) release_python_state();
+    pthread_mutex_unlock(&inner_lock);
+}
+
 /* One instance no longer needs the inner library: unload it with the last one. */
 static void release_inner(void) {
     pthread_mutex_lock(&inner_lock);
     if (n_live > 0 && --n_live == 0 && inner.handle) {
-        /* pythonfmu releases its Python state in a function it also runs at unload; the first
-           copy of its binary is never really unloaded, and at exit the C++ destructor of that
-           state runs before it: a use-after-free that aborted hosts at exit. Releasing the
-           state here, with the last instance, leaves nothing for exit to destroy twice. */
-        void (*finalize)(void);
-        *(void **)&finalize = dlsym(inner.handle, "finalizePythonInterpreter");
-        if (finalize) finalize();
+        release_python_state();         /* empty already (drop_python_state); unloading
+                                           must not depend on that */
         dlclose(inner.handle);
         memset(&inner, 0, sizeof inner);
     }
@@ -478,6 +577,11 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
         return refuse_instantiate(functions, name, fmi2Fatal, "%s", why);
     }
     n_live++;
+    if (ensure_python(why, sizeof why)) {       /* before pythonfmu's PyState looks */
+        pthread_mutex_unlock(&inner_lock);
+        release_inner();
+        return refuse_instantiate(functions, name, fmi2Fatal, "%s", why);
+    }
     pthread_mutex_unlock(&inner_lock);
     s = (Instance *)calloc(1, sizeof *s);
     if (!s || !(s->name = strdup(name))) {
@@ -491,8 +595,12 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     s->mine.stepFinished = NULL;        /* no asynchronous doStep */
     s->mine.componentEnvironment = s;
     s->logging = loggingOn != fmi2False;
+    pthread_mutex_lock(&inner_lock);
+    n_instantiating++;
+    pthread_mutex_unlock(&inner_lock);
     /* always on inside: pythonfmu would drop the error messages otherwise */
     s->inner = inner.instantiate(instanceName, fmuType, fmuGUID, uri, &s->mine, visible, fmi2True);
+    drop_python_state();
     if (s->inner) hand_over_init_messages(s);
     if (!s->inner || s->worst >= fmi2Error) {
         if (s->inner) inner.freeInstance(s->inner);

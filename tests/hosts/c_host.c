@@ -3,11 +3,12 @@
  *   c_host UNZIPPED_FMU_DIR MODEL_IDENTIFIER GUID VR_IN VR_OUT N_STEPS
  *
  * Loads binaries/linux64/<MODEL_IDENTIFIER>.so; twice instantiates it, initializes it, makes one
- * step and frees it, printing "cycle K ok" (the last free releases Python in a C host, the next
- * instantiate starts it again); then instantiates it, sets input VR_IN = 6.0 and
- * steps N_STEPS irregular steps (h cycles 5, 10, 15, 20 ms), printing "t value" of VR_OUT after each
- * step; then makes a bad call (doStep at the wrong time) and prints "bad-doStep STATUS", an
- * unknown value reference ("bad-vr STATUS"), frees the instance and prints "freed".
+ * step and frees it, printing "cycle K ok" (the last free unloads pythonfmu's binary, the next
+ * instantiate loads it again; Python, started by the FMU, stays); then instantiates it, sets
+ * input VR_IN = 6.0 and steps N_STEPS irregular steps (h cycles 5, 10, 15, 20 ms), printing
+ * "t value" of VR_OUT after each step; then makes a bad call (doStep at the wrong time) and
+ * prints "bad-doStep STATUS", an unknown value reference ("bad-vr STATUS"), frees the instance
+ * and prints "freed".
  * Log messages go to stderr. Exit status 0 unless the host itself failed to run the FMU.
  */
 
