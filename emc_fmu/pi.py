@@ -59,17 +59,19 @@ class PIController:
         t_s = require_finite("t", t_s, TimingError)
         r = require_finite("r", r)
         if y_valid:
-            self.y_last = require_finite("y", y)
+            y = require_finite("y", y)
+        if self.t_last is not None and not t_s - self.t_last > 0.0:
+            raise TimingError(          # before any change: a refused update changes nothing
+                f"t = {t_s!r}: expected a time after the previous update at t = {self.t_last!r}"
+                f" (elapsed interval {t_s - self.t_last!r} s must be > 0)")
+        if y_valid:
+            self.y_last = y
         else:
             self.n_lost += 1
         p = self.params
         e = r - self.y_last
         if self.t_last is not None:
             h = t_s - self.t_last
-            if not h > 0.0:
-                raise TimingError(
-                    f"t = {t_s!r}: expected a time after the previous update at t = {self.t_last!r}"
-                    f" (elapsed interval {h!r} s must be > 0)")
             candidate = self.u_i + p.ki * h * e
             candidate = min(max(candidate, -p.supply_v), p.supply_v)
             u_candidate = p.kp * e + candidate

@@ -68,3 +68,19 @@ def test_bad_inputs_are_named(call, error, word):
 def test_bad_parameters_are_named(kwargs, word):
     with pytest.raises(ParameterError, match=word):
         PIParams(**kwargs)
+
+
+def test_an_update_refused_for_its_time_changes_nothing():
+    """Regression: the measurement used to be stored (or the loss counted) before the time
+    check, so the next command used the refused sample."""
+    pi = PIController()
+    pi.update(0.0, 1.0, 6.0)
+    before = dict(vars(pi))
+    for y, valid in ((5.0, True), (0.0, False)):
+        with pytest.raises(TimingError, match="expected a time after the previous update"):
+            pi.update(0.0, y, 6.0, y_valid=valid)
+        assert vars(pi) == before
+    twin = PIController()
+    twin.update(0.0, 1.0, 6.0)
+    assert pi.update(0.01, 1.0, 6.0, y_valid=False) == twin.update(0.01, 1.0, 6.0, y_valid=False)
+    assert pi.n_lost == twin.n_lost == 1
