@@ -44,6 +44,8 @@ FMU_NAMES = tuple(INTERFACES)
 BUILD_INFO = "resources/emc_fmu_build.json"
 # build-time modules, not needed inside an FMU
 _NOT_BUNDLED = ("build.py", "__main__.py", "modeldescription.py", "statusshim.py", "docs.py")
+_NOT_BUNDLED_DIRS = ("native", "shim")     # the native kind's C and its build; the shim's C
+KINDS = ("python", "native")
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "stepSize": 0.02}
 SHIM_MODES = ("auto", "on", "off")
 
@@ -59,7 +61,8 @@ def _pythonfmu_version() -> str:
 
 def _bundled_files() -> list[Path]:
     return sorted(p for p in PACKAGE_DIR.rglob("*.py")
-                  if "__pycache__" not in p.parts and p.relative_to(PACKAGE_DIR).as_posix()
+                  if "__pycache__" not in p.parts and p.relative_to(PACKAGE_DIR).parts[0]
+                  not in _NOT_BUNDLED_DIRS and p.relative_to(PACKAGE_DIR).as_posix()
                   not in _NOT_BUNDLED)
 
 
@@ -81,10 +84,22 @@ def build_info(fmu: Path) -> dict | None:
         return None
 
 
-def is_stale(fmu: Path) -> bool:
-    """True when ``fmu`` is missing, unreadable, or built from other sources than these."""
+def kind_source_hash(kind: str) -> str:
+    """The sources hash of the FMUs of ``kind`` ('python' or 'native')."""
+    if kind == "python":
+        return source_hash()
+    if kind == "native":
+        from .native.build import source_hash as native_hash
+        return native_hash()
+    raise BuildError(f"kind = {kind!r}: expected one of {KINDS}")
+
+
+def is_stale(fmu: Path, kind: str = "python") -> bool:
+    """True when ``fmu`` is missing, unreadable, of another kind, or built from other sources
+    than these."""
     info = build_info(Path(fmu))
-    return info is None or info.get("source_hash") != source_hash()
+    return (info is None or info.get("kind", "python") != kind
+            or info.get("source_hash") != kind_source_hash(kind))
 
 
 def _slave_script(name: str, package: str, digest: str) -> str:
@@ -119,7 +134,7 @@ def _finish(fmu: Path, name: str, digest: str, shim: bool) -> None:
         "copyright": "EMC co-simulation developers",
         "generationTool": f"emc-fmu {__version__} (PythonFMU {_pythonfmu_version()})",
     }
-    info = {"name": name, "source_hash": digest, "emc_fmu_version": __version__,
+    info = {"name": name, "kind": "python", "source_hash": digest, "emc_fmu_version": __version__,
             "pythonfmu_version": _pythonfmu_version(),
             "status_shim": [SHIM_PLATFORM] if shim else [],
             "built": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
@@ -201,6 +216,30 @@ def build(out_dir: str | Path = "fmus", names: tuple[str, ...] = FMU_NAMES,
     return paths
 
 
+DEFAULT_OUT = {"python": Path("fmus"), "native": Path("fmus") / "native"}
+
+
+def build_kind(kind: str, out_dir: str | Path | None = None, names: tuple[str, ...] = FMU_NAMES,
+               *, shim: str = "auto", cross: str = "auto") -> list[Path]:
+    """Build the FMUs ``names`` of ``kind`` ('python', 'native' or 'all') into ``out_dir``
+    (default ``fmus/`` for python, ``fmus/native/`` for native; with 'all' the native ones go
+    to ``<out_dir>/native``). ``shim`` applies to the python kind, ``cross`` (win64 and
+    darwin64 binaries) to the native kind."""
+    if kind not in (*KINDS, "all"):
+        raise BuildError(f"kind = {kind!r}: expected one of {KINDS + ('all',)}")
+    paths = []
+    if kind in ("python", "all"):
+        paths += build(out_dir or DEFAULT_OUT["python"], names, shim=shim)
+    if kind in ("native", "all"):
+        from .native.build import NativeBuildError, build_native
+        where = DEFAULT_OUT["native"] if out_dir is None else Path(out_dir)
+        try:
+            paths += build_native(where / "native" if kind == "all" else where, names, cross=cross)
+        except NativeBuildError as exc:
+            raise BuildError(str(exc)) from None
+    return paths
+
+
 def _docs(readme: str | None) -> int:
     from . import docs
     if readme is None:
@@ -215,34 +254,51 @@ def _docs(readme: str | None) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="emc-fmu", description="Build the EMC co-simulation FMUs.")
     sub = parser.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="write the FMUs")
-    b.add_argument("--out", default="fmus", help="output folder (default: fmus/)")
+    b.add_argument("--kind", choices=(*KINDS, "all"), default="python",
+                   help="python (default: pythonfmu, needs Python on the host), native (C, needs"
+                        " nothing) or all (native ones in OUT/native)")
+    b.add_argument("--out", type=Path,
+                   help="output folder (default: fmus/ for python and all, fmus/native/ for native)")
     b.add_argument("--only", nargs="+", choices=FMU_NAMES, help="build only these FMUs")
     b.add_argument("--shim", choices=SHIM_MODES, default="auto",
-                   help="the linux64 status shim that returns fmi2Error for refused calls (needs a C"
-                        " compiler): auto (default: if one is found), on (required), off")
+                   help="python kind: the linux64 status shim that returns fmi2Error for refused"
+                        " calls (needs a C compiler): auto (default: if one is found), on, off")
+    b.add_argument("--cross", choices=("auto", "on", "off"), default="auto",
+                   help="native kind: also the win64 and darwin64 binaries, cross-compiled with Zig"
+                        " (pip install ziglang): auto (default: if Zig is found), on, off")
     d = sub.add_parser("docs", help="print the README's section per FMU, from the interface tables")
     d.add_argument("--write", metavar="README", help="replace the generated block in this file")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .native.build import NativeBuildWarning
+
+    args = _parser().parse_args(argv)
     if args.command == "docs":
         return _docs(args.write)
     start = time.perf_counter()
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", BuildWarning)
-            paths = build(args.out, tuple(args.only or FMU_NAMES), shim=args.shim)
+            warnings.simplefilter("always", NativeBuildWarning)
+            paths = build_kind(args.kind, args.out, tuple(args.only or FMU_NAMES), shim=args.shim,
+                               cross=args.cross)
     except (BuildError, OSError) as exc:
         print(f"emc-fmu: error: {exc}", file=sys.stderr)
         return 1
     for w in caught:
-        if issubclass(w.category, BuildWarning):
+        if issubclass(w.category, (BuildWarning, NativeBuildWarning)):
             print(f"emc-fmu: warning: {w.message}", file=sys.stderr)
         else:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     for p in paths:
         print(f"  {p}")
-    print(f"built {len(paths)} FMU(s) from sources {source_hash()} in {time.perf_counter() - start:.2f} s")
+    kinds = KINDS if args.kind == "all" else (args.kind,)
+    hashes = ", ".join(f"{k} {kind_source_hash(k)}" for k in kinds)
+    print(f"built {len(paths)} FMU(s) from sources {hashes} in {time.perf_counter() - start:.2f} s")
     return 0

@@ -10,9 +10,19 @@ value references are the table positions.
 
 from __future__ import annotations
 
+import time
 from xml.etree import ElementTree as ET
 
 from .fmi.interface import OUTPUT, UNITS, Var
+
+# what pythonfmu 0.7.0 declares, kept the same for the native kind
+LOG_CATEGORIES = {
+    "logStatusWarning": "Log messages with fmi2Warning status.",
+    "logStatusDiscard": "Log messages with fmi2Discard status.",
+    "logStatusError": "Log messages with fmi2Error status.",
+    "logStatusFatal": "Log messages with fmi2Fatal status.",
+    "logAll": "Log all messages.",
+}
 
 # FMI 2.0 order of the children of <fmiModelDescription>
 _ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
@@ -87,4 +97,33 @@ def complete(xml: bytes, interface: tuple[Var, ...], *, header: dict[str, str],
                 ET.SubElement(node, "Unknown", index=str(index))
     _replace_child(root, structure)
     ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def skeleton(name: str, interface: tuple[Var, ...], *, guid: str, source_files: list[str]) -> bytes:
+    """The modelDescription.xml of a native FMU before :func:`complete`: what pythonfmu writes
+    for the pythonfmu kind (header, CoSimulation, LogCategories, ModelVariables in table order,
+    value reference = table position), with no Python needed on the host and the C sources
+    listed for importers that compile the FMU themselves."""
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": name, "guid": guid,
+        "generationDateAndTime": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "variableNamingConvention": "structured"})
+    cs = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": name, "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true"})
+    files = ET.SubElement(cs, "SourceFiles")
+    for f in source_files:
+        ET.SubElement(files, "File", name=f)
+    categories = ET.SubElement(root, "LogCategories")
+    for category, description in LOG_CATEGORIES.items():
+        ET.SubElement(categories, "Category", name=category, description=description)
+    variables = ET.SubElement(root, "ModelVariables")
+    for vr, v in enumerate(interface):
+        sv = ET.SubElement(variables, "ScalarVariable", {
+            "name": v.name, "valueReference": str(vr), "description": v.description,
+            "causality": v.causality, "variability": v.variability})
+        ET.SubElement(sv, v.type, {} if v.start is None else {"start": _xml_value(v.start)})
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)

@@ -1,4 +1,5 @@
-"""The built FMUs, driven through fmpy's FMU2Slave (the second tier)."""
+"""The built FMUs of both kinds (pythonfmu and native C), driven through fmpy's FMU2Slave (the
+second tier)."""
 
 from __future__ import annotations
 
@@ -39,13 +40,13 @@ def irregular_steps(n, seed=0, lo=0.001, hi=0.2):
 
 
 @pytest.mark.parametrize("name", FMU_NAMES)
-def test_validate_fmu_reports_no_problem(fmus_dir, name):
-    assert validate_fmu(str(fmus_dir / f"{name}.fmu")) == []
+def test_validate_fmu_reports_no_problem(kind_fmus_dir, name):
+    assert validate_fmu(str(kind_fmus_dir / f"{name}.fmu")) == []
 
 
 @pytest.mark.parametrize("name", FMU_NAMES)
-def test_model_description_is_complete(fmus_dir, name):
-    with zipfile.ZipFile(fmus_dir / f"{name}.fmu") as z:
+def test_model_description_is_complete(kind_fmus_dir, name):
+    with zipfile.ZipFile(kind_fmus_dir / f"{name}.fmu") as z:
         root = ET.fromstring(z.read("modelDescription.xml"))
     assert root.get("modelName") == name
     for key in ("author", "version", "license", "description", "generationTool"):
@@ -76,10 +77,10 @@ def test_build_record_matches_the_sources(fmus_dir, tmp_path):
     assert is_stale(tmp_path / "junk.fmu")
 
 
-def test_emc_fmu_equals_the_plain_controller_on_irregular_steps(fmus_dir):
+def test_emc_fmu_equals_the_plain_controller_on_irregular_steps(kind_fmus_dir):
     params = EMCParams(discretization="exact", tau_m_s=0.05)
     plain = EMCController(params)
-    with running(fmus_dir, "EMCController", exact_discretization=True, tau_m=0.05) as s:
+    with running(kind_fmus_dir, "EMCController", exact_discretization=True, tau_m=0.05) as s:
         t = 0.0
         rng = random.Random(3)
         for k, h in enumerate(irregular_steps(300, seed=1)):
@@ -95,9 +96,9 @@ def test_emc_fmu_equals_the_plain_controller_on_irregular_steps(fmus_dir):
             t += h
 
 
-def test_pi_fmu_equals_the_plain_controller_on_irregular_steps(fmus_dir):
+def test_pi_fmu_equals_the_plain_controller_on_irregular_steps(kind_fmus_dir):
     plain = PIController()
-    with running(fmus_dir, "PIController") as s:
+    with running(kind_fmus_dir, "PIController") as s:
         t = 0.0
         for k, h in enumerate(irregular_steps(200, seed=2)):
             y = 3.0 * math.sin(0.3 * k)
@@ -109,10 +110,10 @@ def test_pi_fmu_equals_the_plain_controller_on_irregular_steps(fmus_dir):
             t += h
 
 
-def test_motor_fmu_equals_the_plain_motor_on_irregular_steps(fmus_dir):
+def test_motor_fmu_equals_the_plain_motor_on_irregular_steps(kind_fmus_dir):
     p = MotorParams(coulomb_nm=0.1, noise_std_rad_s=0.05, seed=9)
     plain = DCMotor(p)
-    with running(fmus_dir, "DCMotor", coulomb_friction=0.1, noise_std=0.05, seed=9) as s:
+    with running(kind_fmus_dir, "DCMotor", coulomb_friction=0.1, noise_std=0.05, seed=9) as s:
         t = 0.0
         for k, h in enumerate(irregular_steps(300, seed=3, lo=0.001, hi=0.5)):
             v, load = 10.0 * math.sin(0.1 * k), (0.2 if k > 100 else 0.0)
@@ -126,10 +127,10 @@ def test_motor_fmu_equals_the_plain_motor_on_irregular_steps(fmus_dir):
             t += h
 
 
-def test_robot_fmu_equals_the_plain_robot_on_irregular_steps(fmus_dir):
+def test_robot_fmu_equals_the_plain_robot_on_irregular_steps(kind_fmus_dir):
     plain = DiffDriveRobot()
     names = ["x", "y", "theta", "v", "yaw_rate", "omega_left", "omega_right_meas"]
-    with running(fmus_dir, "DiffDriveRobot") as s:
+    with running(kind_fmus_dir, "DiffDriveRobot") as s:
         t = 0.0
         for k, h in enumerate(irregular_steps(150, seed=4)):
             vl, vr = 6.0 + 3 * math.sin(0.05 * k), 6.0 - 3 * math.sin(0.05 * k)
@@ -141,8 +142,8 @@ def test_robot_fmu_equals_the_plain_robot_on_irregular_steps(fmus_dir):
             t += h
 
 
-def test_two_emc_instances_in_one_process_stay_independent(fmus_dir):
-    fmu = FMUFile(fmus_dir / "EMCController.fmu")
+def test_two_emc_instances_in_one_process_stay_independent(kind_fmus_dir):
+    fmu = FMUFile(kind_fmus_dir / "EMCController.fmu")
     left, right = Slave(fmu, "left"), Slave(fmu, "right")
     try:
         for s, tau in ((left, 0.036), (right, 0.08)):
@@ -166,10 +167,10 @@ def test_two_emc_instances_in_one_process_stay_independent(fmus_dir):
         fmu.close()
 
 
-def test_free_and_reload(fmus_dir):
+def test_free_and_reload(kind_fmus_dir):
     results = []
     for _ in range(3):
-        with running(fmus_dir, "DCMotor") as s:
+        with running(kind_fmus_dir, "DCMotor") as s:
             s.set({"V": 8.0})
             s.do_step(0.0, 0.1)
             results.append(s.get(["omega"])["omega"])
@@ -186,9 +187,9 @@ def _run(s, t0, steps, volts=8.0):
     return t, out
 
 
-def test_get_set_state_then_continue_equals_the_uninterrupted_run(fmus_dir):
+def test_get_set_state_then_continue_equals_the_uninterrupted_run(kind_fmus_dir):
     steps = irregular_steps(40, seed=6)
-    with running(fmus_dir, "DCMotor", noise_std=0.2, coulomb_friction=0.05) as s:
+    with running(kind_fmus_dir, "DCMotor", noise_std=0.2, coulomb_friction=0.05) as s:
         t, _ = _run(s, 0.0, steps[:10])
         state = s.get_state()
         t_end, first = _run(s, t, steps[10:])
@@ -204,8 +205,8 @@ def test_get_set_state_then_continue_equals_the_uninterrupted_run(fmus_dir):
         assert t_end > t
 
 
-def test_reset_returns_to_the_initial_state(fmus_dir):
-    with running(fmus_dir, "EMCController") as s:
+def test_reset_returns_to_the_initial_state(kind_fmus_dir):
+    with running(kind_fmus_dir, "EMCController") as s:
         def sequence():
             t, out = 0.0, []
             for h in (0.02, 0.015, 0.03):
@@ -222,12 +223,12 @@ def test_reset_returns_to_the_initial_state(fmus_dir):
         assert sequence() == first
 
 
-def test_bad_input_is_an_fmi_failure_with_a_log_line_and_the_process_survives(fmus_dir):
-    with running(fmus_dir, "EMCController") as s:
+def test_bad_input_is_an_fmi_failure_with_a_log_line_and_the_process_survives(kind_fmus_dir):
+    with running(kind_fmus_dir, "EMCController") as s:
         s.set({"y": math.nan})
         with pytest.raises(FMUError) as err:
             s.do_step(0.0, 0.02)
-        assert err.value.status == 3                    # fmi2Error (the status shim)
+        assert err.value.status == 3                    # fmi2Error (native, or the status shim)
         assert err.value.call == "fmi2DoStep" and err.value.time == 0.0
         assert any("y = nan: expected a finite number" in m for m in err.value.messages)
         s.set({"y": 0.5})
@@ -235,15 +236,15 @@ def test_bad_input_is_an_fmi_failure_with_a_log_line_and_the_process_survives(fm
         assert math.isfinite(s.get(["u"])["u"])
 
 
-def test_wrong_communication_point_is_named(fmus_dir):
-    with running(fmus_dir, "DCMotor") as s:
+def test_wrong_communication_point_is_named(kind_fmus_dir):
+    with running(kind_fmus_dir, "DCMotor") as s:
         s.do_step(0.0, 0.01)
         with pytest.raises(FMUError, match=r"expected currentCommunicationPoint = 0.01 .* but was 0.03"):
             s.do_step(0.03, 0.01)
 
 
-def test_parameter_out_of_range_fails_initialization(fmus_dir):
-    fmu = FMUFile(fmus_dir / "DCMotor.fmu")
+def test_parameter_out_of_range_fails_initialization(kind_fmus_dir):
+    fmu = FMUFile(kind_fmus_dir / "DCMotor.fmu")
     s = Slave(fmu, "bad")
     try:
         s.setup(0.0)

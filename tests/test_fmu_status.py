@@ -1,6 +1,7 @@
-"""fmi2Error for every bad call, through the status shim in front of pythonfmu's binary
-(emc_fmu/shim/fmi2_status_shim.c): the FMU's own checks, the shim's value-reference and pointer
-checks, logging with logging off, sealing after fmi2Fatal, and the build without the shim."""
+"""fmi2Error for every bad call. The FMUs' own checks, the value-reference and pointer checks and
+logging with logging off run on both kinds (pythonfmu behind the status shim in front of its
+binary, emc_fmu/shim/fmi2_status_shim.c, and native C); the shim's own matters (sealing after
+fmi2Fatal, any pythonfmu FMU, the build without it) on the pythonfmu kind."""
 
 from __future__ import annotations
 
@@ -25,13 +26,14 @@ OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 
 
 @pytest.fixture
-def open_slave(fmus_dir):
-    """open_slave(name, instance=None, logging_on=True, init=True, **params) -> Slave,
-    initialized with ``params`` unless ``init`` is false; all freed at the end."""
+def open_slave(kind_fmus_dir):
+    """open_slave(name, instance=None, logging_on=True, init=True, **params) -> Slave of the
+    kind under test (pythonfmu with the status shim, or native), initialized with ``params``
+    unless ``init`` is false; all freed at the end."""
     opened = []
 
     def make(name, instance=None, logging_on=True, init=True, fmu_dir=None, **params):
-        fmu = FMUFile((fmu_dir or fmus_dir) / f"{name}.fmu")
+        fmu = FMUFile((fmu_dir or kind_fmus_dir) / f"{name}.fmu")
         s = Slave(fmu, instance or name, logging_on=logging_on)
         opened.append((s, fmu))
         if init:

@@ -1,7 +1,8 @@
-"""The status shim against a host that calls the FMI 2.0 C functions directly (ctypes), the way
-a careless or unusual host would: arguments of fmi2Instantiate, FMU-state buffers, text with
-printf directives, errors logged in the slave's __init__, calls from inside the logger.
-Each case that crashed or misbehaved before the shim guarded it runs in a subprocess."""
+"""The FMU binaries against a host that calls the FMI 2.0 C functions directly (ctypes), the way
+a careless or unusual host would: arguments of fmi2Instantiate, FMU-state buffers, calls from
+inside the logger (both kinds: the status shim in front of pythonfmu, and native C); text with
+printf directives and errors logged in the slave's __init__ (the pythonfmu kind). Each case
+that crashed or misbehaved before the shim guarded it runs in a subprocess."""
 
 from __future__ import annotations
 
@@ -85,12 +86,22 @@ def unzip(fmu: Path, dest: Path) -> Path:
     return dest
 
 
-@pytest.fixture(scope="module")
-def motor(fmus_dir, tmp_path_factory):
+def raw_motor(fmus_dir, tmp_path_factory) -> RawHost:
     fmu = fmus_dir / "DCMotor.fmu"
-    host = RawHost(unzip(fmu, tmp_path_factory.mktemp("raw motor")), "DCMotor",
+    return RawHost(unzip(fmu, tmp_path_factory.mktemp("raw motor")), "DCMotor",
                    read_model_description(str(fmu)).guid)
-    return host
+
+
+@pytest.fixture(scope="module")
+def motor(kind_fmus_dir, tmp_path_factory):
+    """The DCMotor binary of the kind under test (pythonfmu behind the shim, or native)."""
+    return raw_motor(kind_fmus_dir, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def python_motor(fmus_dir, tmp_path_factory):
+    """The DCMotor binary of the pythonfmu kind: the status shim in front of pythonfmu."""
+    return raw_motor(fmus_dir, tmp_path_factory)
 
 
 # ------------------------------------------------------------------ fmi2Instantiate arguments
@@ -99,9 +110,6 @@ def motor(fmus_dir, tmp_path_factory):
     ({"name": b""}, 'instanceName = "": expected a non-empty string'),
     ({"fmu_type": MODEL_EXCHANGE}, "fmuType = 0: expected fmi2CoSimulation (1)"),
     ({"guid": b"{not-the-guid}"}, "fmuGUID = {not-the-guid}: expected"),
-    ({"resources": b"http://example.com/resources"}, "expected a file URI of the FMU's resources"),
-    ({"resources": b"file:///no/such/folder"}, "/no/such/folder is not this FMU's resources folder"),
-    ({"resources": b"file:///tmp/%zz"}, "expected a file URI"),
 ])
 def test_bad_instantiate_arguments_are_refused_with_a_message(motor, kwargs, words):
     motor.messages.clear()
@@ -109,11 +117,34 @@ def test_bad_instantiate_arguments_are_refused_with_a_message(motor, kwargs, wor
     assert any(status == ERROR and words in text for status, text in motor.messages), motor.messages
 
 
-def test_a_null_resource_location_is_refused(motor):
-    motor.messages.clear()
-    c = motor.lib.fmi2Instantiate(b"raw", CO_SIMULATION, motor.guid, None,
-                                  C.byref(motor.callbacks), 0, 1)
-    assert not c and any("fmuResourceLocation = NULL" in t for _, t in motor.messages)
+@pytest.mark.parametrize("kwargs, words", [
+    ({"resources": b"http://example.com/resources"}, "expected a file URI of the FMU's resources"),
+    ({"resources": b"file:///no/such/folder"}, "/no/such/folder is not this FMU's resources folder"),
+    ({"resources": b"file:///tmp/%zz"}, "expected a file URI"),
+])
+def test_a_bad_resource_location_is_refused_by_the_pythonfmu_kind(python_motor, kwargs, words):
+    """pythonfmu runs the Python code in the resources folder; the native kind needs none."""
+    python_motor.messages.clear()
+    assert python_motor.instantiate(**kwargs) is None
+    assert any(status == ERROR and words in text for status, text in python_motor.messages)
+
+
+def test_a_null_resource_location_is_refused_by_the_pythonfmu_kind(python_motor):
+    python_motor.messages.clear()
+    c = python_motor.lib.fmi2Instantiate(b"raw", CO_SIMULATION, python_motor.guid, None,
+                                         C.byref(python_motor.callbacks), 0, 1)
+    assert not c and any("fmuResourceLocation = NULL" in t for _, t in python_motor.messages)
+
+
+def test_the_native_kind_needs_no_resource_location(native_fmus_dir, tmp_path_factory):
+    host = raw_motor(native_fmus_dir, tmp_path_factory)
+    for resources in (None, b"http://example.com/nothing"):
+        c = host.lib.fmi2Instantiate(b"raw", CO_SIMULATION, host.guid, resources,
+                                     C.byref(host.callbacks), 0, 1)
+        assert c, host.messages
+        c = C.c_void_p(c)
+        assert host.initialize(c) == [OK, OK, OK] and host.step(c, 0.0, 0.01) == OK
+        host.free(c)
 
 
 def test_every_form_of_a_file_uri_is_accepted(fmus_dir, tmp_path):
@@ -173,13 +204,14 @@ def test_bytes_that_are_no_state_are_refused_by_setFMUstate(motor, data):
     motor.initialize(c)
     buf = C.create_string_buffer(data, len(data))
     state = C.c_void_p()
+    motor.messages.clear()
     status = motor.lib.fmi2DeSerializeFMUstate(c, buf, C.c_size_t(len(data)), C.byref(state))
-    if status == OK:
+    if status == OK:        # the pythonfmu kind: refused when set
         motor.messages.clear()
         assert motor.lib.fmi2SetFMUstate(c, state) == ERROR
-        assert any("not a serialised state of this FMU" in t for _, t in motor.messages)
-    else:
+    else:                   # the native kind: refused at once
         assert status == ERROR
+    assert any("not a serialised state of this FMU" in t for _, t in motor.messages)
     assert motor.step(c, 0.0, 0.01) == OK                       # nothing changed, goes on
     motor.free(c)
 
@@ -197,6 +229,7 @@ def test_a_call_from_inside_the_logger_does_not_hide_the_outer_error(motor):
             entered.append(True)
             inner_statuses.append(motor.lib.fmi2GetReal(c, vr, 1, value))
 
+    motor.messages.clear()
     motor.hook = call_back_once
     try:
         assert motor.step(c, 0.5, 0.01) == ERROR                # wrong time: refused

@@ -167,6 +167,14 @@ DIFF_DRIVE_ROBOT = (
     *_motor_parameters("right.", seed=2),
 )
 
+DESCRIPTIONS = {
+    "EMCController": ("Embedded Model Control of one DC motor, gains re-scheduled from the elapsed"
+                      " sampling interval; sample-and-hold command"),
+    "PIController": "PI baseline with fixed gains over the real elapsed interval; sample-and-hold",
+    "DCMotor": "DC motor (armature + mechanics), exact over any step; friction, load, encoder",
+    "DiffDriveRobot": "Differential-drive robot: two DC motors and unicycle kinematics",
+}
+
 INTERFACES = {
     "EMCController": EMC_CONTROLLER,
     "PIController": PI_CONTROLLER,

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 from ..discretize import EULER, EXACT
 from ..emc import EMCController, EMCParams
+from ..errors import ParameterError
 from ..motor import DCMotor, MotorParams
 from ..pi import PIController, PIParams
 from ..robot import DiffDriveRobot, RobotParams
 from .base import ModelSlave
-from .interface import DC_MOTOR, DIFF_DRIVE_ROBOT, EMC_CONTROLLER, PI_CONTROLLER
+from .interface import DC_MOTOR, DESCRIPTIONS, DIFF_DRIVE_ROBOT, EMC_CONTROLLER, PI_CONTROLLER
 
 
 class EMCControllerSlave(ModelSlave):
-    description = ("Embedded Model Control of one DC motor, gains re-scheduled from the elapsed"
-                   " sampling interval; sample-and-hold command")
+    description = DESCRIPTIONS["EMCController"]
     INTERFACE = EMC_CONTROLLER
     OUTPUTS = {name: name for name in ("u", "u_bar", "u_trk", "u_d", "y_m", "e_m", "y_bar", "x_d1",
                                        "x_d2", "saturated", "n_lost")}
@@ -32,7 +32,7 @@ class EMCControllerSlave(ModelSlave):
 
 
 class PIControllerSlave(ModelSlave):
-    description = "PI baseline with fixed gains over the real elapsed interval; sample-and-hold"
+    description = DESCRIPTIONS["PIController"]
     INTERFACE = PI_CONTROLLER
     OUTPUTS = {name: name for name in ("u", "u_trk", "u_p", "u_i", "e", "n_lost")}
 
@@ -44,15 +44,20 @@ class PIControllerSlave(ModelSlave):
 
 
 def motor_params(p, prefix=""):
-    return MotorParams(
-        tau_m_s=p[prefix + "tau_m"], tau_a_s=p[prefix + "tau_a"], k_v=p[prefix + "k_v"],
-        inertia_kgm2=p[prefix + "inertia"], supply_v=p[prefix + "supply_v"],
-        coulomb_nm=p[prefix + "coulomb_friction"], counts_per_rev=p[prefix + "counts_per_rev"],
-        noise_std_rad_s=p[prefix + "noise_std"], seed=p[prefix + "seed"])
+    """MotorParams from the FMU's parameters ``<prefix>tau_m`` ...; an error names the
+    parameter with its prefix (``left.tau_m = -0.1: ...``), as the FMU calls it."""
+    try:
+        return MotorParams(
+            tau_m_s=p[prefix + "tau_m"], tau_a_s=p[prefix + "tau_a"], k_v=p[prefix + "k_v"],
+            inertia_kgm2=p[prefix + "inertia"], supply_v=p[prefix + "supply_v"],
+            coulomb_nm=p[prefix + "coulomb_friction"], counts_per_rev=p[prefix + "counts_per_rev"],
+            noise_std_rad_s=p[prefix + "noise_std"], seed=p[prefix + "seed"])
+    except ParameterError as exc:
+        raise ParameterError(f"{prefix}{exc}") from None
 
 
 class DCMotorSlave(ModelSlave):
-    description = "DC motor (armature + mechanics), exact over any step; friction, load, encoder"
+    description = DESCRIPTIONS["DCMotor"]
     INTERFACE = DC_MOTOR
     OUTPUTS = {name: name for name in ("omega", "omega_meas", "theta", "current", "voltage", "counts")}
 
@@ -64,7 +69,7 @@ class DCMotorSlave(ModelSlave):
 
 
 class DiffDriveRobotSlave(ModelSlave):
-    description = "Differential-drive robot: two DC motors and unicycle kinematics"
+    description = DESCRIPTIONS["DiffDriveRobot"]
     INTERFACE = DIFF_DRIVE_ROBOT
     OUTPUTS = {name: name for name in ("omega_left", "omega_right", "omega_left_meas",
                                        "omega_right_meas", "x", "y", "theta", "v", "yaw_rate")}

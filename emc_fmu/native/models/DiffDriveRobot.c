@@ -1,0 +1,68 @@
+/* DiffDriveRobot: the FMU's variables onto the robot core (core/robot_core.h). No FMI here. */
+#include <math.h>
+
+#include "model.h"
+#include "model_config.h"
+#include "robot_core.h"
+
+const size_t model_state_size = sizeof(robot);
+
+#define MOTOR_PARAMS(side, p)                                                                \
+    do {                                                                                     \
+        (p).tau_m_s = real[VR_##side##_tau_m];                                               \
+        (p).tau_a_s = real[VR_##side##_tau_a];                                               \
+        (p).k_v = real[VR_##side##_k_v];                                                     \
+        (p).inertia_kgm2 = real[VR_##side##_inertia];                                        \
+        (p).supply_v = real[VR_##side##_supply_v];                                           \
+        (p).coulomb_nm = real[VR_##side##_coulomb_friction];                                 \
+        (p).counts_per_rev = integer[VR_##side##_counts_per_rev];                            \
+        (p).noise_std_rad_s = real[VR_##side##_noise_std];                                   \
+        (p).seed = integer[VR_##side##_seed];                                                \
+    } while (0)
+
+core_code model_build(void *state, const double *real, const int32_t *integer,
+                      core_problem *why) {
+    static const char *const initial[3] = {"x0", "y0", "theta0"};
+    const double pose[3] = {real[VR_x0], real[VR_y0], real[VR_theta0]};
+    robot_params p;
+    core_code code;
+    int i;
+    MOTOR_PARAMS(left, p.left);
+    MOTOR_PARAMS(right, p.right);
+    p.wheel_radius_m = real[VR_wheel_radius];
+    p.track_m = real[VR_track];
+    p.substep_s = real[VR_substep];
+    if ((code = robot_check_params(&p, why)) != CORE_OK) return code;
+    for (i = 0; i < 3; i++)
+        if (!isfinite(pose[i])) {
+            why->code = CORE_NOT_FINITE;
+            why->name = initial[i];
+            why->value[0] = pose[i];
+            return CORE_NOT_FINITE;
+        }
+    return robot_init((robot *)state, &p, pose[0], pose[1], pose[2], why);
+}
+
+core_code model_step(void *state, const double *real, const int32_t *integer, double t,
+                     double h, core_problem *why) {
+    robot *b = (robot *)state;
+    core_code code = robot_step(b, h, real[VR_V_left], real[VR_V_right], real[VR_load_left],
+                                real[VR_load_right], integer[VR_sample] != 0);
+    (void)t;
+    if (code != CORE_OK) *why = b->problem;
+    return code;
+}
+
+void model_outputs(const void *state, double *real, int32_t *integer) {
+    const robot *b = (const robot *)state;
+    (void)integer;
+    real[VR_omega_left] = b->left.omega;
+    real[VR_omega_right] = b->right.omega;
+    real[VR_omega_left_meas] = b->left.omega_meas;
+    real[VR_omega_right_meas] = b->right.omega_meas;
+    real[VR_x] = b->x;
+    real[VR_y] = b->y;
+    real[VR_theta] = b->theta;
+    real[VR_v] = robot_v(b);
+    real[VR_yaw_rate] = robot_yaw_rate(b);
+}
