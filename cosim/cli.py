@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 
 from emc_fmu import DCMotor, EMCController, EMCParams, constants as c
+from emc_fmu.build import BuildError
 from emc_fmu.errors import ModelError
 
 from .fmu import FMUError
 from .plain import closed_loop
 from .reference import PAPER_PROFILE
-from .scenario import ScenarioError, bundled, load
+from .scenario import FMU_KINDS, ScenarioError, bundled, load
 from .sweep import SweepError
 from .timing import TimingError, UniformTiming
 
@@ -43,6 +44,12 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _overrides(args: argparse.Namespace) -> list[str]:
+    """--set values, and --fmu-kind as the scenario key master.fmu_kind."""
+    kind = [f"master.fmu_kind={args.fmu_kind}"] if getattr(args, "fmu_kind", None) else []
+    return list(args.set or []) + kind
+
+
 def _fmt(x) -> str:
     return "-" if x is None else (f"{x:.4f}" if isinstance(x, float) else str(x))
 
@@ -50,7 +57,7 @@ def _fmt(x) -> str:
 def _run(args: argparse.Namespace) -> int:
     from .master import run_scenario
 
-    scenario = load(args.scenario, args.set or [])
+    scenario = load(args.scenario, _overrides(args))
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     result = run_scenario(scenario, out, fmu_dir=args.fmu_dir, plots=False if args.no_plots else None,
                           max_wall_time=args.max_wall_time, hard_timeout=args.max_wall_time is not None)
@@ -78,7 +85,7 @@ def _sweep(args: argparse.Namespace) -> int:
     scenario_name = Path(args.scenario).stem
     out = Path(args.out) if args.out else Path("sweeps") / scenario_name
     sweep = Sweep(args.scenario, grids, seeds=args.seeds, out_dir=out, workers=args.workers,
-                  scheduler=args.scheduler, resume=args.resume, overrides=args.set or [],
+                  scheduler=args.scheduler, resume=args.resume, overrides=_overrides(args),
                   fmu_dir=args.fmu_dir, max_wall_time=args.max_wall_time,
                   keep_results=args.keep_results, plot=args.plot, plot_axis=args.plot_axis)
     where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} worker(s)"
@@ -99,7 +106,7 @@ def _report(args: argparse.Namespace) -> int:
 
     out = Path(args.out) if args.out else Path("report")
     summary = run_report(out, seeds=args.seeds, quick=args.quick, workers=args.workers,
-                         scheduler=args.scheduler, fmu_dir=args.fmu_dir)
+                         scheduler=args.scheduler, fmu_dir=args.fmu_dir, fmu_kind=args.fmu_kind)
     print(f"report in {out}/report.md ({summary['wall_time_s']:.0f} s, {summary['seeds']} seed(s))")
     for key in ("rmse_emc", "rmse_pi", "rmse_ratio", "critical_tmax_euler", "critical_tmax_exact"):
         print(f"  {key:22s} {_fmt(summary.get(key))}")
@@ -133,7 +140,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario value by its dotted path, e.g. timing.max=0.15")
     run.add_argument("--no-plots", action="store_true", help="do not draw the PNG figures")
-    run.add_argument("--fmu-dir", type=Path, help="where the bundled FMUs are (built if stale)")
+    run.add_argument("--fmu-kind", choices=FMU_KINDS,
+                     help="which kind of the bundled FMUs to load: python (pythonfmu) or native (C);"
+                          " default: the scenario's master.fmu_kind, else python")
+    run.add_argument("--fmu-dir", type=Path,
+                     help="the folder holding the bundled FMUs of that kind (built if stale)")
     run.add_argument("--max-wall-time", type=float,
                      help="stop the run after this many seconds of wall-clock time (an FMU call that"
                           " never returns ends the process 2 s later, results kept)")
@@ -153,7 +164,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--plot", default="rmse_tracking", help="metric to plot (default rmse_tracking)")
     sw.add_argument("--plot-axis", help="grid key on the x axis (default: the first --grid)")
     sw.add_argument("--keep-results", action="store_true", help="also keep each run's results.csv")
-    sw.add_argument("--fmu-dir", type=Path, help="where the bundled FMUs are (built if stale)")
+    sw.add_argument("--fmu-kind", choices=FMU_KINDS,
+                     help="which kind of the bundled FMUs to load: python (pythonfmu) or native (C);"
+                          " default: the scenario's master.fmu_kind, else python")
+    sw.add_argument("--fmu-dir", type=Path,
+                     help="the folder holding the bundled FMUs of that kind (built if stale)")
     sw.add_argument("--max-wall-time", type=float, help="per-run wall-clock limit, s")
     sw.set_defaults(func=_sweep)
 
@@ -164,7 +179,11 @@ def build_parser() -> argparse.ArgumentParser:
     where2 = rep.add_mutually_exclusive_group()
     where2.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     where2.add_argument("--scheduler", help="address of a running Dask scheduler")
-    rep.add_argument("--fmu-dir", type=Path, help="where the bundled FMUs are (built if stale)")
+    rep.add_argument("--fmu-kind", choices=FMU_KINDS,
+                     help="which kind of the bundled FMUs to load: python (pythonfmu) or native (C);"
+                          " default: the scenario's master.fmu_kind, else python")
+    rep.add_argument("--fmu-dir", type=Path,
+                     help="the folder holding the bundled FMUs of that kind (built if stale)")
     rep.set_defaults(func=_report)
 
     lst = sub.add_parser("list", help="the bundled scenarios")
@@ -176,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ModelError, TimingError, ScenarioError, FMUError, SweepError) as exc:
+    except (ModelError, TimingError, ScenarioError, FMUError, SweepError, BuildError) as exc:
         print(f"emc-cosim: error: {exc}", file=sys.stderr)
         return 2
 

@@ -88,7 +88,7 @@ class System:
         neither extracts nor deletes (sweeps load each FMU once per worker process);
         ``build = False`` never (re)builds the bundled FMUs."""
         self.scenario = scenario
-        self.fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
+        self.fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir(scenario.fmu_kind)
         self.fmu_loader = fmu_loader
         self.build = build
         self.rebuilt: list[str] = []
@@ -109,7 +109,7 @@ class System:
     def _load(self) -> None:
         bundled = sorted({i.fmu for i in self.scenario.instances if i.fmu in BUNDLED_FMUS})
         if bundled and self.build:
-            self.rebuilt = ensure_built(self.fmu_dir, bundled)
+            self.rebuilt = ensure_built(self.fmu_dir, bundled, kind=self.scenario.fmu_kind)
         self.file_of: dict[str, FMUFile] = {}
         for spec in self.scenario.instances:
             path = self._fmu_path(spec)
@@ -583,6 +583,7 @@ class Master:
             "status": status,
             "scenario": sc.name,
             "seed": sc.seed,
+            "fmu_kind": sc.fmu_kind,
         })
         if error:
             result["error"] = error

@@ -122,8 +122,9 @@ def _fmt(s: dict | None, digits: int = 3) -> str:
 class Report:
     def __init__(self, out_dir: str | Path, config: ReportConfig = ReportConfig(), *,
                  workers: int | None = None, scheduler: str | None = None, fmu_dir: Path | None = None,
-                 progress: bool = True):
+                 progress: bool = True, fmu_kind: str | None = None):
         self.out = Path(out_dir)
+        self.fmu_kind = fmu_kind      # None: what each scenario says (the pythonfmu kind)
         self.cfg = config
         self.workers, self.scheduler, self.fmu_dir = workers, scheduler, fmu_dir
         self.progress = progress
@@ -161,8 +162,10 @@ class Report:
         return result, res, out
 
     def _duration(self, scenario: str) -> list[str]:
-        """The motor experiments last ``config.duration``; the robot paths set their own."""
-        return [] if scenario.startswith("robot") else [f"duration={self.cfg.duration}"]
+        """The overrides of every run: the motor experiments last ``config.duration`` (the robot
+        paths set their own), and the FMU kind when one was chosen."""
+        kind = [f"master.fmu_kind={self.fmu_kind}"] if self.fmu_kind else []
+        return kind + ([] if scenario.startswith("robot") else [f"duration={self.cfg.duration}"])
 
     def _figure(self, name: str) -> Path:
         return self.out / "figures" / name

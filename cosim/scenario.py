@@ -22,6 +22,7 @@ else:  # pragma: no cover
 
 BUNDLED_DIR = Path(__file__).resolve().parent / "scenarios"
 ORDERINGS = ("gauss-seidel", "jacobi")
+FMU_KINDS = ("python", "native")   # which kind of the bundled FMUs the master loads
 ROLES = ("controller", "plant")
 LINKS = ("sensor", "actuator")
 _MISSING = object()
@@ -214,6 +215,7 @@ class Scenario:
     record: tuple[str, ...]
     plots: dict
     raw: dict                # the validated data, overrides applied
+    fmu_kind: str = "python"  # the bundled FMUs: 'python' (pythonfmu) or 'native' (C)
 
     def instance(self, name: str) -> InstanceSpec:
         for inst in self.instances:
@@ -323,6 +325,7 @@ def validate(data: dict, path: Path) -> Scenario:
         raise top.error("seed", f"expected an integer >= 0, got {seed}")
     master = top.table("master", {})
     ordering = master.string("ordering", "gauss-seidel", choices=ORDERINGS)
+    fmu_kind = master.string("fmu_kind", "python", choices=FMU_KINDS)
     master.done()
     timing = _timing(top.table("timing"), path)
     instances = _instances(top.table("instances"), path)
@@ -353,7 +356,8 @@ def validate(data: dict, path: Path) -> Scenario:
                 raise ScenarioError(file, f"signals[{k}]", f"{target} is already driven by {driven[target]}")
             driven[target] = f"signals[{k}]"
     return Scenario(name, description, path, duration, seed, ordering, timing, instances,
-                    connections, signals, network, metrics, record, plots, copy.deepcopy(data))
+                    connections, signals, network, metrics, record, plots, copy.deepcopy(data),
+                    fmu_kind)
 
 
 def _ref(table: Table, key: str, value: Any, names: set[str]) -> str:

@@ -253,7 +253,6 @@ class Sweep:
                  max_wall_time: float | None = None, keep_results: bool = False,
                  progress: bool = True, plot: str | None = "rmse_tracking", client=None,
                  label: str = "", plot_axis: str | None = None):
-        from .paths import default_fmu_dir
 
         if seeds < 1:
             raise SweepError(f"--seeds {seeds}: expected an integer >= 1")
@@ -271,7 +270,8 @@ class Sweep:
         self.out_dir = Path(out_dir)
         self.workers, self.scheduler = workers, scheduler
         self.resume, self.keep_results = resume, keep_results
-        self.fmu_dir = Path(fmu_dir) if fmu_dir else default_fmu_dir()
+        self._fmu_dir_arg = Path(fmu_dir) if fmu_dir else None
+        self.fmu_dir = self.fmu_dir_of(self.base.fmu_kind)
         self.max_wall_time, self.progress, self.plot = max_wall_time, progress, plot
         keys = [k for k, _ in grids]
         if plot_axis is not None and plot_axis not in keys:
@@ -281,6 +281,12 @@ class Sweep:
         self.label = label
         self.columns = ["run_id"] + [k for k, _ in grids] + ["seed", "status", "error", *METRIC_KEYS,
                                                               "worker", "fmu_loads", "run_wall_s"]
+
+    def fmu_dir_of(self, kind: str) -> Path:
+        """The folder of the bundled FMUs of ``kind`` (``--fmu-dir``, else the default)."""
+        from .paths import default_fmu_dir
+
+        return self._fmu_dir_arg or default_fmu_dir(kind)
 
     # .......................................................................... files
     @property
@@ -324,7 +330,7 @@ class Sweep:
         from .paths import ensure_built
 
         specs, assets, failed = [], {}, []
-        ensured = False
+        ensured: set[str] = set()
         for p in points:
             grid_values = dict(p.grid)
             try:
@@ -333,12 +339,13 @@ class Sweep:
                 failed.append({"run_id": p.run_id, **grid_values, "seed": p.seed, "status": "failed",
                                "error": f"ScenarioError: {exc}"})
                 continue
-            if not ensured and any(i.fmu in BUNDLED_FMUS for i in sc.instances):
-                ensure_built(self.fmu_dir)
-                ensured = True
+            fmu_dir = self.fmu_dir_of(sc.fmu_kind)
+            if sc.fmu_kind not in ensured and any(i.fmu in BUNDLED_FMUS for i in sc.instances):
+                ensure_built(fmu_dir, kind=sc.fmu_kind)
+                ensured.add(sc.fmu_kind)
             raw = json.loads(json.dumps(sc.raw))
             refs = {}
-            for key, path in _asset_paths(sc, self.fmu_dir).items():
+            for key, path in _asset_paths(sc, fmu_dir).items():
                 try:
                     data = Path(path).read_bytes()
                 except OSError as exc:
