@@ -17,16 +17,16 @@ faulty one); the value-reference table comes from the FMU's modelDescription.xml
 
 from __future__ import annotations
 
-import os
 import platform
 import shlex
-import shutil
 import subprocess
 import sys
 import tempfile
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
+
+from .native.toolchain import host_compiler
 
 SHIM_DIR = Path(__file__).resolve().parent / "shim"
 SHIM_SOURCE = SHIM_DIR / "fmi2_status_shim.c"
@@ -59,14 +59,7 @@ def rewrite_zip(path: Path, edit, extra: tuple[tuple[str, bytes], ...] = ()) -> 
 
 def find_compiler() -> list[str] | None:
     """The C compiler command: ``$CC`` (may carry flags), else ``cc`` or ``gcc`` on the PATH."""
-    env = os.environ.get("CC", "").strip()
-    if env:
-        return shlex.split(env)
-    for cc in ("cc", "gcc"):
-        path = shutil.which(cc)
-        if path:
-            return [path]
-    return None
+    return host_compiler()
 
 
 def shim_unavailable() -> str | None:

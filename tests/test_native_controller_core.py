@@ -488,7 +488,7 @@ def test_cores_use_only_libm_and_hold_no_mutable_state(tmp_path, source):
     call out of the object but libm (and what a compiler may emit for struct copies)."""
     includes = re.findall(r"^\s*#\s*include\s*([<\"][^>\"]+[>\"])", source.read_text(), re.M)
     assert set(includes) <= {"<math.h>", "<stdint.h>", "<stddef.h>", '"core_problem.h"',
-                             '"emc_core.h"', '"pi_core.h"'}
+                             '"core_checks.h"', '"emc_core.h"', '"pi_core.h"'}
     if shutil.which("nm") is None or shutil.which("objdump") is None:
         pytest.skip("binutils not installed")
     obj = tmp_path / "core.o"

@@ -17,7 +17,7 @@ from emc_fmu import (DCMotor, DiffDriveRobot, EMCController, EMCParams, MotorPar
                      PIParams, RobotParams)
 from emc_fmu.build import FMU_NAMES, build_info, is_stale
 from emc_fmu.errors import ModelError
-from emc_fmu.fmi.interface import INTERFACES, OUTPUT
+from emc_fmu.fmi.interface import INTERFACES
 from emc_fmu.native import binfmt
 from emc_fmu.native.build import FMI2_CS_FUNCTIONS, c_sources, model_guid, source_hash
 

@@ -808,7 +808,7 @@ def test_cores_compile_strictly_for_arm_musl(tmp_path):
 
 
 ALLOWED_INCLUDES = {"<math.h>", "<stdint.h>", "<stddef.h>", '"pyrandom.h"', '"motor_core.h"',
-                    '"robot_core.h"', '"core_problem.h"'}
+                    '"robot_core.h"', '"core_problem.h"', '"core_checks.h"'}
 LIBM = {"pow", "exp", "expm1", "log", "sqrt", "cos", "sin", "sincos", "atan2", "fmod", "floor",
         "ceil", "copysign", "fabs"}
 
@@ -817,7 +817,7 @@ def test_cores_need_only_libm_and_keep_no_state(tmp_path):
     """Only <math.h>, <stdint.h>, <stddef.h> and the project headers; the objects call nothing
     but libm (no allocation, no I/O) and have no writable data (no global mutable state)."""
     for source in CORE_SOURCES + [CORE / n for n in ("pyrandom.h", "motor_core.h",
-                                                      "robot_core.h")]:
+                                                      "robot_core.h", "core_checks.h")]:
         includes = set(re.findall(r"^\s*#\s*include\s*([<\"][^>\"]+[>\"])", source.read_text(),
                                   re.M))
         assert includes <= ALLOWED_INCLUDES, (source.name, includes - ALLOWED_INCLUDES)

@@ -40,8 +40,8 @@ KIND = "native"
 BUILD_INFO = "resources/emc_fmu_build.json"
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 10.0, "stepSize": 0.02}
 CROSS_MODES = ("auto", "on", "off")
-LAYER = ("fmi2/fmi2_cs.c", "fmi2/fmi2_state.c", "fmi2/fmi2_messages.c")
-LAYER_HEADERS = ("fmi2/fmi2_layer.h", "fmi2/model.h", "core/core_problem.h")
+LAYER = ("fmi2/fmi2_cs.c", "fmi2/fmi2_values.c", "fmi2/fmi2_state.c", "fmi2/fmi2_messages.c")
+LAYER_HEADERS = ("fmi2/fmi2_layer.h", "fmi2/model.h", "core/core_problem.h", "core/core_checks.h")
 CORES = {
     "EMCController": ("core/emc_core.c",),
     "PIController": ("core/pi_core.c",),

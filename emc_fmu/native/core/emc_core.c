@@ -14,6 +14,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core_checks.h"
 #include "core_problem.h"
 #include "emc_core.h"
 
@@ -22,53 +23,6 @@
 #endif
 
 /* ------------------------------------------------------------------ problems and checks */
-
-static core_code emc_fail(core_problem *why, core_code code, const char *name, double v0,
-                          double v1, double v2, double v3)
-{
-    if (why != NULL) {
-        why->code = code;
-        why->name = name;
-        why->value[0] = v0;
-        why->value[1] = v1;
-        why->value[2] = v2;
-        why->value[3] = v3;
-    }
-    return code;
-}
-
-static void emc_clear(core_problem *why)
-{
-    (void)emc_fail(why, CORE_OK, NULL, 0.0, 0.0, 0.0, 0.0);
-}
-
-/* errors.require_finite */
-static core_code require_finite(const char *name, double x, core_problem *why)
-{
-    if (!isfinite(x))
-        return emc_fail(why, CORE_NOT_FINITE, name, x, 0.0, 0.0, 0.0);
-    return CORE_OK;
-}
-
-/* errors.require_positive (and require_interval: the same test) */
-static core_code require_positive(const char *name, double x, core_problem *why)
-{
-    if (!isfinite(x))
-        return emc_fail(why, CORE_NOT_FINITE, name, x, 0.0, 0.0, 0.0);
-    if (x <= 0.0)
-        return emc_fail(why, CORE_NOT_POSITIVE, name, x, 0.0, 0.0, 0.0);
-    return CORE_OK;
-}
-
-/* errors.require_negative */
-static core_code require_negative(const char *name, double x, core_problem *why)
-{
-    if (!isfinite(x))
-        return emc_fail(why, CORE_NOT_FINITE, name, x, 0.0, 0.0, 0.0);
-    if (x >= 0.0)
-        return emc_fail(why, CORE_NOT_EIGENVALUE, name, x, 0.0, 0.0, 0.0);
-    return CORE_OK;
-}
 
 /* ------------------------------------------------------------------ defaults */
 
@@ -102,24 +56,24 @@ core_code emc_check_params(const emc_params *p, core_problem *why)
     core_code code;
     int i;
 
-    if ((code = require_positive("tau_m", p->tau_m_s, why)) != CORE_OK)
+    if ((code = core_positive("tau_m", p->tau_m_s, why)) != CORE_OK)
         return code;
-    if ((code = require_positive("k_v", p->k_v, why)) != CORE_OK)
+    if ((code = core_positive("k_v", p->k_v, why)) != CORE_OK)
         return code;
-    if ((code = require_positive("supply_v", p->supply_v, why)) != CORE_OK)
+    if ((code = core_positive("supply_v", p->supply_v, why)) != CORE_OK)
         return code;
-    if ((code = require_negative("mu_R", p->mu_r, why)) != CORE_OK)
+    if ((code = core_negative("mu_R", p->mu_r, why)) != CORE_OK)
         return code;
     for (i = 0; i < 2; ++i)
-        if ((code = require_negative(mu_k_names[i], p->mu_k[i], why)) != CORE_OK)
+        if ((code = core_negative(mu_k_names[i], p->mu_k[i], why)) != CORE_OK)
             return code;
     for (i = 0; i < 3; ++i)
-        if ((code = require_negative(mu_n_names[i], p->mu_n[i], why)) != CORE_OK)
+        if ((code = core_negative(mu_n_names[i], p->mu_n[i], why)) != CORE_OK)
             return code;
     /* discretization: any exact != 0 is the exact one; no string to check */
-    if ((code = require_positive("ts_initial", p->ts_initial_s, why)) != CORE_OK)
+    if ((code = core_positive("ts_initial", p->ts_initial_s, why)) != CORE_OK)
         return code;
-    emc_clear(why);
+    core_set(why, CORE_OK, NULL, 0.0, 0.0, 0.0, 0.0);
     return CORE_OK;
 }
 
@@ -219,19 +173,19 @@ core_code emc_init(emc_controller *c, const emc_params *p, double omega_m0, doub
     core_code code;
     if ((code = emc_check_params(p, why)) != CORE_OK)
         return code;
-    if ((code = require_finite("omega_m0", omega_m0, why)) != CORE_OK)
+    if ((code = core_finite("omega_m0", omega_m0, why)) != CORE_OK)
         return code;
-    if ((code = require_finite("y_bar0", y_bar0, why)) != CORE_OK)
+    if ((code = core_finite("y_bar0", y_bar0, why)) != CORE_OK)
         return code;
     c->p = *p;
     emc_reset(c, omega_m0, y_bar0);
-    emc_clear(why);
+    core_set(why, CORE_OK, NULL, 0.0, 0.0, 0.0, 0.0);
     return CORE_OK;
 }
 
 void emc_reset(emc_controller *c, double omega_m0, double y_bar0)
 {
-    emc_clear(&c->problem);
+    core_set(&c->problem, CORE_OK, NULL, 0.0, 0.0, 0.0, 0.0);
     c->started = 0;
     c->t_last = 0.0;
     c->omega_m = omega_m0;
@@ -282,7 +236,7 @@ static core_code emc_propagate(emc_controller *c, const emc_gains *g, emc_next *
     if (!(isfinite(omega_m) && isfinite(x_d1) && isfinite(x_d2) && isfinite(v))) {
         const double two_tau = 2.0 * c->p.tau_m_s;
         const double hint = (!c->p.exact && m->ts > two_tau) ? two_tau : 0.0;
-        return emc_fail(&c->problem, CORE_DIVERGED, NULL, omega_m, x_d1, m->ts, hint);
+        return core_set(&c->problem, CORE_DIVERGED, NULL, omega_m, x_d1, m->ts, hint);
     }
     n->omega_m = omega_m;
     n->x_d1 = x_d1;
@@ -302,11 +256,11 @@ core_code emc_update(emc_controller *c, double t_s, double y, double r, int y_va
     core_code code;
     double e_m, x;
 
-    if ((code = require_finite("t", t_s, &c->problem)) != CORE_OK)
+    if ((code = core_finite("t", t_s, &c->problem)) != CORE_OK)
         return code;
-    if ((code = require_finite("r", r, &c->problem)) != CORE_OK)
+    if ((code = core_finite("r", r, &c->problem)) != CORE_OK)
         return code;
-    if (y_valid && (code = require_finite("y", y, &c->problem)) != CORE_OK)
+    if (y_valid && (code = core_finite("y", y, &c->problem)) != CORE_OK)
         return code;
 
     if (!c->started) {
@@ -315,9 +269,9 @@ core_code emc_update(emc_controller *c, double t_s, double y, double r, int y_va
         emc_next n;
         const double h = t_s - c->t_last;
         if (!(h > 0.0))
-            return emc_fail(&c->problem, CORE_NOT_AFTER, NULL, t_s, c->t_last, h, 0.0);
+            return core_set(&c->problem, CORE_NOT_AFTER, NULL, t_s, c->t_last, h, 0.0);
         /* internal_model's require_interval("Ts", h): only an overflowed difference fails */
-        if ((code = require_positive("Ts", h, &c->problem)) != CORE_OK)
+        if ((code = core_positive("Ts", h, &c->problem)) != CORE_OK)
             return code;
         g = emc_gains_for(p, h);
         if ((code = emc_propagate(c, &g, &n)) != CORE_OK)

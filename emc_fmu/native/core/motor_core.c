@@ -9,6 +9,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core_checks.h"
 #include "motor_core.h"
 
 /* math.pi and TWO_PI = 2.0 * math.pi (exact doubling). */
@@ -34,71 +35,21 @@ static double py_square(double x)
     return pow(fabs(x), two);
 }
 
-static void set_problem(core_problem *why, core_code code, const char *name, double v0,
-                        double v1, double v2, double v3)
-{
-    if (why == NULL) {
-        return;
-    }
-    why->code = code;
-    why->name = name;
-    why->value[0] = v0;
-    why->value[1] = v1;
-    why->value[2] = v2;
-    why->value[3] = v3;
-}
-
-/* errors.require_positive / require_non_negative: CORE_OK or the code, *why filled. */
-static core_code check_positive(const char *name, double x, core_problem *why)
-{
-    if (!isfinite(x)) {
-        set_problem(why, CORE_NOT_FINITE, name, x, 0.0, 0.0, 0.0);
-        return CORE_NOT_FINITE;
-    }
-    if (x <= 0.0) {
-        set_problem(why, CORE_NOT_POSITIVE, name, x, 0.0, 0.0, 0.0);
-        return CORE_NOT_POSITIVE;
-    }
-    return CORE_OK;
-}
-
-static core_code check_non_negative(const char *name, double x, core_problem *why)
-{
-    if (!isfinite(x)) {
-        set_problem(why, CORE_NOT_FINITE, name, x, 0.0, 0.0, 0.0);
-        return CORE_NOT_FINITE;
-    }
-    if (x < 0.0) {
-        set_problem(why, CORE_NEGATIVE, name, x, 0.0, 0.0, 0.0);
-        return CORE_NEGATIVE;
-    }
-    return CORE_OK;
-}
-
-static core_code check_finite(const char *name, double x, core_problem *why)
-{
-    if (!isfinite(x)) {
-        set_problem(why, CORE_NOT_FINITE, name, x, 0.0, 0.0, 0.0);
-        return CORE_NOT_FINITE;
-    }
-    return CORE_OK;
-}
-
 static core_code motor_check_params_named(const motor_params *p,
                                           const char *const names[P_NAMES], core_problem *why)
 {
     core_code rc;
-    if ((rc = check_positive(names[P_TAU_M], p->tau_m_s, why)) != CORE_OK
-        || (rc = check_positive(names[P_TAU_A], p->tau_a_s, why)) != CORE_OK
-        || (rc = check_positive(names[P_K_V], p->k_v, why)) != CORE_OK
-        || (rc = check_positive(names[P_INERTIA], p->inertia_kgm2, why)) != CORE_OK
-        || (rc = check_positive(names[P_SUPPLY_V], p->supply_v, why)) != CORE_OK
-        || (rc = check_non_negative(names[P_COULOMB], p->coulomb_nm, why)) != CORE_OK
-        || (rc = check_non_negative(names[P_NOISE], p->noise_std_rad_s, why)) != CORE_OK) {
+    if ((rc = core_positive(names[P_TAU_M], p->tau_m_s, why)) != CORE_OK
+        || (rc = core_positive(names[P_TAU_A], p->tau_a_s, why)) != CORE_OK
+        || (rc = core_positive(names[P_K_V], p->k_v, why)) != CORE_OK
+        || (rc = core_positive(names[P_INERTIA], p->inertia_kgm2, why)) != CORE_OK
+        || (rc = core_positive(names[P_SUPPLY_V], p->supply_v, why)) != CORE_OK
+        || (rc = core_non_negative(names[P_COULOMB], p->coulomb_nm, why)) != CORE_OK
+        || (rc = core_non_negative(names[P_NOISE], p->noise_std_rad_s, why)) != CORE_OK) {
         return rc;
     }
     if (p->counts_per_rev < 1) {
-        set_problem(why, CORE_NOT_COUNT, names[P_COUNTS], (double)p->counts_per_rev, 0.0, 0.0,
+        core_set(why, CORE_NOT_COUNT, names[P_COUNTS], (double)p->counts_per_rev, 0.0, 0.0,
                     0.0);
         return CORE_NOT_COUNT;
     }
@@ -353,12 +304,12 @@ core_code motor_init(motor *m, const motor_params *p, double omega0, double thet
 {
     core_code rc;
     if ((rc = motor_check_params(p, why)) != CORE_OK
-        || (rc = check_finite("omega0", omega0, why)) != CORE_OK
-        || (rc = check_finite("theta0", theta0, why)) != CORE_OK) {
+        || (rc = core_finite("omega0", omega0, why)) != CORE_OK
+        || (rc = core_finite("theta0", theta0, why)) != CORE_OK) {
         return rc;
     }
     m->p = *p;
-    set_problem(&m->problem, CORE_OK, NULL, 0.0, 0.0, 0.0, 0.0);
+    core_set(&m->problem, CORE_OK, NULL, 0.0, 0.0, 0.0, 0.0);
     flow_init(m);
     m->omega0 = omega0;
     m->theta0 = theta0;
@@ -490,7 +441,7 @@ static core_code motor_advance_with_friction(motor *m, double h, double v, doubl
         m->omega = 0.0;
         remaining -= t_zero;
     }
-    set_problem(&m->problem, CORE_TOO_MANY_EVENTS, NULL, (double)MOTOR_MAX_SEGMENTS, h,
+    core_set(&m->problem, CORE_TOO_MANY_EVENTS, NULL, (double)MOTOR_MAX_SEGMENTS, h,
                 m->time_s, 0.0);
     return CORE_TOO_MANY_EVENTS;
 }
@@ -500,9 +451,9 @@ core_code motor_step(motor *m, double h, double voltage, double load_torque, int
 {
     core_code rc;
     double limit, v;
-    if ((rc = check_positive("h", h, &m->problem)) != CORE_OK
-        || (rc = check_finite("V", voltage, &m->problem)) != CORE_OK
-        || (rc = check_finite("load_torque", load_torque, &m->problem)) != CORE_OK) {
+    if ((rc = core_positive("h", h, &m->problem)) != CORE_OK
+        || (rc = core_finite("V", voltage, &m->problem)) != CORE_OK
+        || (rc = core_finite("load_torque", load_torque, &m->problem)) != CORE_OK) {
         return rc;
     }
     limit = m->p.supply_v;

@@ -15,34 +15,13 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core_checks.h"
 #include "core_problem.h"
 #include "pi_core.h"
 
 #if defined(__clang__)
 #pragma STDC FP_CONTRACT OFF
 #endif
-
-static core_code pi_fail(core_problem *why, core_code code, const char *name, double v0,
-                         double v1, double v2)
-{
-    if (why != NULL) {
-        why->code = code;
-        why->name = name;
-        why->value[0] = v0;
-        why->value[1] = v1;
-        why->value[2] = v2;
-        why->value[3] = 0.0;
-    }
-    return code;
-}
-
-/* errors.require_finite */
-static core_code pi_require_finite(const char *name, double x, core_problem *why)
-{
-    if (!isfinite(x))
-        return pi_fail(why, CORE_NOT_FINITE, name, x, 0.0, 0.0);
-    return CORE_OK;
-}
 
 /* min(max(x, -limit), limit) with Python's semantics (max(a, b) is b only when b > a) */
 static double pi_clip(double x, double limit)
@@ -64,20 +43,11 @@ void pi_default_params(pi_params *p)
 core_code pi_check_params(const pi_params *p, core_problem *why)
 {
     core_code code;
-    if ((code = pi_require_finite("Kp", p->kp, why)) != CORE_OK)
+    if ((code = core_non_negative("Kp", p->kp, why)) != CORE_OK
+        || (code = core_non_negative("Ki", p->ki, why)) != CORE_OK
+        || (code = core_positive("supply_v", p->supply_v, why)) != CORE_OK)
         return code;
-    if (p->kp < 0.0)
-        return pi_fail(why, CORE_NEGATIVE, "Kp", p->kp, 0.0, 0.0);
-    if ((code = pi_require_finite("Ki", p->ki, why)) != CORE_OK)
-        return code;
-    if (p->ki < 0.0)
-        return pi_fail(why, CORE_NEGATIVE, "Ki", p->ki, 0.0, 0.0);
-    if ((code = pi_require_finite("supply_v", p->supply_v, why)) != CORE_OK)
-        return code;
-    if (p->supply_v <= 0.0)
-        return pi_fail(why, CORE_NOT_POSITIVE, "supply_v", p->supply_v, 0.0, 0.0);
-    (void)pi_fail(why, CORE_OK, NULL, 0.0, 0.0, 0.0);
-    return CORE_OK;
+    return core_set(why, CORE_OK, NULL, 0.0, 0.0, 0.0, 0.0);
 }
 
 core_code pi_init(pi_controller *c, const pi_params *p, core_problem *why)
@@ -92,7 +62,7 @@ core_code pi_init(pi_controller *c, const pi_params *p, core_problem *why)
 
 void pi_reset(pi_controller *c)
 {
-    (void)pi_fail(&c->problem, CORE_OK, NULL, 0.0, 0.0, 0.0);
+    (void)core_set(&c->problem, CORE_OK, NULL, 0.0, 0.0, 0.0, 0.0);
     c->started = 0;
     c->t_last = 0.0;
     c->y_last = 0.0;
@@ -109,11 +79,11 @@ core_code pi_update(pi_controller *c, double t_s, double y, double r, int y_vali
     core_code code;
     double y_last, e, u_i;
 
-    if ((code = pi_require_finite("t", t_s, &c->problem)) != CORE_OK)
+    if ((code = core_finite("t", t_s, &c->problem)) != CORE_OK)
         return code;
-    if ((code = pi_require_finite("r", r, &c->problem)) != CORE_OK)
+    if ((code = core_finite("r", r, &c->problem)) != CORE_OK)
         return code;
-    if (y_valid && (code = pi_require_finite("y", y, &c->problem)) != CORE_OK)
+    if (y_valid && (code = core_finite("y", y, &c->problem)) != CORE_OK)
         return code;
     y_last = y_valid ? y : c->y_last;
     e = r - y_last;
@@ -123,7 +93,7 @@ core_code pi_update(pi_controller *c, double t_s, double y, double r, int y_vali
         double candidate, u_candidate;
         int pushing_out;
         if (!(h > 0.0))
-            return pi_fail(&c->problem, CORE_NOT_AFTER, NULL, t_s, c->t_last, h);
+            return core_set(&c->problem, CORE_NOT_AFTER, NULL, t_s, c->t_last, h, 0.0);
         candidate = c->u_i + p->ki * h * e;
         candidate = pi_clip(candidate, p->supply_v);
         u_candidate = p->kp * e + candidate;

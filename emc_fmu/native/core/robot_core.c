@@ -6,6 +6,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core_checks.h"
 #include "robot_core.h"
 
 /* A motor parameter's name and its names on each side of the robot. */
@@ -48,43 +49,6 @@ static const char *side_name(const char *plain, int right)
     return plain;
 }
 
-static void set_problem(core_problem *why, core_code code, const char *name, double v0)
-{
-    if (why == NULL) {
-        return;
-    }
-    why->code = code;
-    why->name = name;
-    why->value[0] = v0;
-    why->value[1] = 0.0;
-    why->value[2] = 0.0;
-    why->value[3] = 0.0;
-}
-
-/* errors.require_positive */
-static core_code check_positive(const char *name, double x, core_problem *why)
-{
-    if (!isfinite(x)) {
-        set_problem(why, CORE_NOT_FINITE, name, x);
-        return CORE_NOT_FINITE;
-    }
-    if (x <= 0.0) {
-        set_problem(why, CORE_NOT_POSITIVE, name, x);
-        return CORE_NOT_POSITIVE;
-    }
-    return CORE_OK;
-}
-
-/* errors.require_finite */
-static core_code check_finite(const char *name, double x, core_problem *why)
-{
-    if (!isfinite(x)) {
-        set_problem(why, CORE_NOT_FINITE, name, x);
-        return CORE_NOT_FINITE;
-    }
-    return CORE_OK;
-}
-
 void robot_default_params(robot_params *p)
 {
     /* emc_fmu/constants.py WHEEL_RADIUS_M, TRACK_M; RobotParams: substep 1 ms, default motors
@@ -103,16 +67,16 @@ core_code robot_check_params(const robot_params *p, core_problem *why)
     core_problem side;
     core_code rc;
     if ((rc = motor_check_params(&p->left, &side)) != CORE_OK) {
-        set_problem(why, rc, side_name(side.name, 0), side.value[0]);
+        core_set(why, rc, side_name(side.name, 0), side.value[0], 0.0, 0.0, 0.0);
         return rc;
     }
     if ((rc = motor_check_params(&p->right, &side)) != CORE_OK) {
-        set_problem(why, rc, side_name(side.name, 1), side.value[0]);
+        core_set(why, rc, side_name(side.name, 1), side.value[0], 0.0, 0.0, 0.0);
         return rc;
     }
-    if ((rc = check_positive("wheel_radius", p->wheel_radius_m, why)) != CORE_OK
-        || (rc = check_positive("track", p->track_m, why)) != CORE_OK
-        || (rc = check_positive("substep", p->substep_s, why)) != CORE_OK) {
+    if ((rc = core_positive("wheel_radius", p->wheel_radius_m, why)) != CORE_OK
+        || (rc = core_positive("track", p->track_m, why)) != CORE_OK
+        || (rc = core_positive("substep", p->substep_s, why)) != CORE_OK) {
         return rc;
     }
     return CORE_OK;
@@ -123,9 +87,9 @@ core_code robot_init(robot *b, const robot_params *p, double x0, double y0, doub
 {
     core_code rc;
     if ((rc = robot_check_params(p, why)) != CORE_OK
-        || (rc = check_finite("x0", x0, why)) != CORE_OK
-        || (rc = check_finite("y0", y0, why)) != CORE_OK
-        || (rc = check_finite("theta0", theta0, why)) != CORE_OK) {
+        || (rc = core_finite("x0", x0, why)) != CORE_OK
+        || (rc = core_finite("y0", y0, why)) != CORE_OK
+        || (rc = core_finite("theta0", theta0, why)) != CORE_OK) {
         return rc;
     }
     /* the parameters are checked: the motors start (DCMotor(params.left), omega0 = theta0 = 0) */
@@ -134,7 +98,7 @@ core_code robot_init(robot *b, const robot_params *p, double x0, double y0, doub
         return rc;
     }
     b->p = *p;
-    set_problem(&b->problem, CORE_OK, NULL, 0.0);
+    core_set(&b->problem, CORE_OK, NULL, 0.0, 0.0, 0.0, 0.0);
     b->x0 = x0;
     b->y0 = y0;
     b->theta0 = theta0;
@@ -169,11 +133,11 @@ core_code robot_step(robot *b, double h, double v_left, double v_right, double l
     core_code rc;
     double r, track, n, dt;
     int64_t k;
-    if ((rc = check_positive("h", h, &b->problem)) != CORE_OK
-        || (rc = check_finite("V_left", v_left, &b->problem)) != CORE_OK
-        || (rc = check_finite("V_right", v_right, &b->problem)) != CORE_OK
-        || (rc = check_finite("load_left", load_left, &b->problem)) != CORE_OK
-        || (rc = check_finite("load_right", load_right, &b->problem)) != CORE_OK) {
+    if ((rc = core_positive("h", h, &b->problem)) != CORE_OK
+        || (rc = core_finite("V_left", v_left, &b->problem)) != CORE_OK
+        || (rc = core_finite("V_right", v_right, &b->problem)) != CORE_OK
+        || (rc = core_finite("load_left", load_left, &b->problem)) != CORE_OK
+        || (rc = core_finite("load_right", load_right, &b->problem)) != CORE_OK) {
         return rc;
     }
     r = b->p.wheel_radius_m;

@@ -48,6 +48,16 @@ typedef struct {
     fmu_state *s;
 } instance;
 
+/* The interface table (model_config.h's MODEL_VARIABLES), by value reference. */
+EMC_INTERNAL extern const model_variable VARIABLES[N_VARIABLES];
+
+/* The first line of every FMI function on an instance: c is the instance (a NULL component is
+ * fmi2Error, there is nobody to tell why); `unused` names an argument the function ignores. */
+#define ENTER(unused)                                                                        \
+    instance *c = (instance *)component;                                                     \
+    if (!c) return fmi2Error;                                                                \
+    (void)(unused)
+
 #define N_LOG_CATEGORIES 5
 EMC_INTERNAL extern const char *const LOG_CATEGORIES[N_LOG_CATEGORIES];
 
@@ -70,7 +80,7 @@ EMC_INTERNAL void problem_text(const core_problem *p, char *out, size_t n);
 /* Python's math.isclose(a, b, rel_tol=rel, abs_tol=abs). */
 EMC_INTERNAL int py_isclose(double a, double b, double rel, double abs_tol);
 
-/* Check a value-reference array for a getter or setter of type t (fmi2_cs.c). */
+/* Check a value-reference array for a getter or setter of type t (fmi2_values.c). */
 EMC_INTERNAL fmi2Status check_vrs(const instance *c, const char *call, char t,
                                   const fmi2ValueReference vr[], size_t nvr, const void *value);
 

@@ -13,10 +13,6 @@
 
 #include "fmi2_layer.h"
 
-#define ENTER_STATE()                                                                        \
-    instance *c = (instance *)component;                                                     \
-    if (!c) return fmi2Error
-
 /* Is s a state of this FMU? (it was made by fmi2GetFMUstate or fmi2DeSerializeFMUstate) */
 static int is_ours(const fmu_state *s) {
     return s->magic == STATE_MAGIC && s->version == STATE_VERSION && s->size == state_bytes()
@@ -33,7 +29,7 @@ static int bytes_are_ours(const fmi2Byte *bytes, size_t size) {
 
 FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *FMUstate) {
     fmu_state *copy;
-    ENTER_STATE();
+    ENTER(0);
     if (!FMUstate) return refuse(c, fmi2Error, "fmi2GetFMUstate with FMUstate = NULL");
     copy = (fmu_state *)*FMUstate;
     if (copy && !is_ours(copy))
@@ -48,7 +44,7 @@ FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *FM
 }
 
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate FMUstate) {
-    ENTER_STATE();
+    ENTER(0);
     if (!FMUstate) return refuse(c, fmi2Error, "fmi2SetFMUstate with FMUstate = NULL");
     if (!is_ours((const fmu_state *)FMUstate))
         return refuse(c, fmi2Error, "setFMUstate refused: FMUstate = %p is not a state of this"
@@ -58,7 +54,7 @@ FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component component, fmi2FMUstate FMU
 }
 
 FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *FMUstate) {
-    ENTER_STATE();
+    ENTER(0);
     if (!FMUstate || !*FMUstate) return fmi2OK;     /* nothing to free */
     if (!is_ours((const fmu_state *)*FMUstate))
         return refuse(c, fmi2Error, "fmi2FreeFMUstate: *FMUstate = %p is not a state of this FMU",
@@ -71,7 +67,7 @@ FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component component, fmi2FMUstate *F
 
 FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2FMUstate FMUstate,
                                                   size_t *size) {
-    ENTER_STATE();
+    ENTER(0);
     if (!FMUstate || !size)
         return refuse(c, fmi2Error, "fmi2SerializedFMUstateSize with a NULL FMUstate or size");
     if (!is_ours((const fmu_state *)FMUstate))
@@ -83,7 +79,7 @@ FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component component, fmi2F
 
 FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component component, fmi2FMUstate FMUstate,
                                              fmi2Byte serializedState[], size_t size) {
-    ENTER_STATE();
+    ENTER(0);
     if (!FMUstate || !serializedState)
         return refuse(c, fmi2Error, "fmi2SerializeFMUstate with a NULL FMUstate or buffer");
     if (!is_ours((const fmu_state *)FMUstate))
@@ -101,7 +97,7 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component component,
                                                const fmi2Byte serializedState[], size_t size,
                                                fmi2FMUstate *FMUstate) {
     fmu_state *copy;
-    ENTER_STATE();
+    ENTER(0);
     if (!FMUstate || (size > 0 && !serializedState))
         return refuse(c, fmi2Error, "fmi2DeSerializeFMUstate with a NULL buffer or FMUstate");
     if (!bytes_are_ours(serializedState, size))

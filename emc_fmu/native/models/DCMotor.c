@@ -1,6 +1,4 @@
 /* DCMotor: the FMU's variables onto the motor core (core/motor_core.h). No FMI here. */
-#include <math.h>
-
 #include "model.h"
 #include "model_config.h"
 #include "motor_core.h"
@@ -12,17 +10,9 @@ static int32_t as_int32(int64_t n) {
     return n > INT32_MAX ? INT32_MAX : n < INT32_MIN ? INT32_MIN : (int32_t)n;
 }
 
-static core_code not_finite(core_problem *why, const char *name, double value) {
-    why->code = CORE_NOT_FINITE;
-    why->name = name;
-    why->value[0] = value;
-    return CORE_NOT_FINITE;
-}
-
 core_code model_build(void *state, const double *real, const int32_t *integer,
                       core_problem *why) {
     motor_params p;
-    core_code code;
     p.tau_m_s = real[VR_tau_m];
     p.tau_a_s = real[VR_tau_a];
     p.k_v = real[VR_k_v];
@@ -32,9 +22,6 @@ core_code model_build(void *state, const double *real, const int32_t *integer,
     p.counts_per_rev = integer[VR_counts_per_rev];
     p.noise_std_rad_s = real[VR_noise_std];
     p.seed = integer[VR_seed];
-    if ((code = motor_check_params(&p, why)) != CORE_OK) return code;
-    if (!isfinite(real[VR_omega0])) return not_finite(why, "omega0", real[VR_omega0]);
-    if (!isfinite(real[VR_theta0])) return not_finite(why, "theta0", real[VR_theta0]);
     return motor_init((motor *)state, &p, real[VR_omega0], real[VR_theta0], why);
 }
 

@@ -1,6 +1,4 @@
 /* DiffDriveRobot: the FMU's variables onto the robot core (core/robot_core.h). No FMI here. */
-#include <math.h>
-
 #include "model.h"
 #include "model_config.h"
 #include "robot_core.h"
@@ -22,25 +20,14 @@ const size_t model_state_size = sizeof(robot);
 
 core_code model_build(void *state, const double *real, const int32_t *integer,
                       core_problem *why) {
-    static const char *const initial[3] = {"x0", "y0", "theta0"};
-    const double pose[3] = {real[VR_x0], real[VR_y0], real[VR_theta0]};
     robot_params p;
-    core_code code;
-    int i;
     MOTOR_PARAMS(left, p.left);
     MOTOR_PARAMS(right, p.right);
     p.wheel_radius_m = real[VR_wheel_radius];
     p.track_m = real[VR_track];
     p.substep_s = real[VR_substep];
-    if ((code = robot_check_params(&p, why)) != CORE_OK) return code;
-    for (i = 0; i < 3; i++)
-        if (!isfinite(pose[i])) {
-            why->code = CORE_NOT_FINITE;
-            why->name = initial[i];
-            why->value[0] = pose[i];
-            return CORE_NOT_FINITE;
-        }
-    return robot_init((robot *)state, &p, pose[0], pose[1], pose[2], why);
+    /* checks the parameters (left motor, right motor, geometry), then the initial pose */
+    return robot_init((robot *)state, &p, real[VR_x0], real[VR_y0], real[VR_theta0], why);
 }
 
 core_code model_step(void *state, const double *real, const int32_t *integer, double t,
