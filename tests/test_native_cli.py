@@ -109,3 +109,13 @@ def test_a_sweep_over_both_kinds(tmp_path, fmus_dir, native_fmus_dir, monkeypatc
     with open(tmp_path / "sw" / "sweep.csv", newline="") as f:
         rows = {r["master.fmu_kind"]: r for r in csv.DictReader(f)}
     assert rows["python"]["rmse_tracking"] == rows["native"]["rmse_tracking"] != ""
+
+
+def test_the_report_passes_the_kind_to_every_run(tmp_path):
+    from cosim.report import Report
+
+    assert "master.fmu_kind=native" in Report(tmp_path, fmu_kind="native")._duration("motor_emc")
+    assert "master.fmu_kind=native" in Report(tmp_path, fmu_kind="native")._duration("robot_path_emc")
+    assert not any("fmu_kind" in o for o in Report(tmp_path)._duration("motor_emc"))
+    with pytest.raises(SystemExit):                      # argparse refuses another kind
+        cosim_main(["report", "--fmu-kind", "rust"])
