@@ -54,4 +54,16 @@ static inline core_code core_negative(const char *name, double x, core_problem *
     return x < 0.0 ? CORE_OK : core_set(why, CORE_NOT_EIGENVALUE, name, x, 0.0, 0.0, 0.0);
 }
 
+/* The inputs of a controller's update, checked as EMCController.update and PIController.update
+ * check them: t, r, and y when it is valid (a lost measurement is not looked at). */
+static inline core_code core_sample(double t_s, double y, double r, int y_valid,
+                                    core_problem *why)
+{
+    core_code code;
+    if ((code = core_finite("t", t_s, why)) != CORE_OK
+        || (code = core_finite("r", r, why)) != CORE_OK)
+        return code;
+    return y_valid ? core_finite("y", y, why) : CORE_OK;
+}
+
 #endif

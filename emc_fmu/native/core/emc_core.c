@@ -256,11 +256,7 @@ core_code emc_update(emc_controller *c, double t_s, double y, double r, int y_va
     core_code code;
     double e_m, x;
 
-    if ((code = core_finite("t", t_s, &c->problem)) != CORE_OK)
-        return code;
-    if ((code = core_finite("r", r, &c->problem)) != CORE_OK)
-        return code;
-    if (y_valid && (code = core_finite("y", y, &c->problem)) != CORE_OK)
+    if ((code = core_sample(t_s, y, r, y_valid, &c->problem)) != CORE_OK)
         return code;
 
     if (!c->started) {

@@ -79,11 +79,7 @@ core_code pi_update(pi_controller *c, double t_s, double y, double r, int y_vali
     core_code code;
     double y_last, e, u_i;
 
-    if ((code = core_finite("t", t_s, &c->problem)) != CORE_OK)
-        return code;
-    if ((code = core_finite("r", r, &c->problem)) != CORE_OK)
-        return code;
-    if (y_valid && (code = core_finite("y", y, &c->problem)) != CORE_OK)
+    if ((code = core_sample(t_s, y, r, y_valid, &c->problem)) != CORE_OK)
         return code;
     y_last = y_valid ? y : c->y_last;
     e = r - y_last;
