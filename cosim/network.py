@@ -23,7 +23,8 @@ _BLOCK = 1024
 
 
 class _Uniforms:
-    """Uniform(0, 1) draws from a seeded generator, in blocks (fast, reproducible)."""
+    """Uniform(0, 1) draws from a seeded generator, one at a time (``u()``) or many at once
+    (``u.take(n)``): either way the same stream, consumed in order."""
 
     def __init__(self, seed_sequence: np.random.SeedSequence):
         self._rng = np.random.default_rng(seed_sequence)
@@ -31,12 +32,20 @@ class _Uniforms:
         self._i = 0
 
     def __call__(self) -> float:
-        if self._i == _BLOCK:
+        if self._i == len(self._buf):
             self._buf = self._rng.random(_BLOCK).tolist()
             self._i = 0
         x = self._buf[self._i]
         self._i += 1
         return x
+
+    def take(self, n: int) -> np.ndarray:
+        """The next ``n`` draws."""
+        held = self._buf[self._i:self._i + n]
+        self._i += len(held)
+        if len(held) == n:
+            return np.array(held, dtype=float)
+        return np.concatenate((np.array(held, dtype=float), self._rng.random(n - len(held))))
 
 
 class Loss:
@@ -82,6 +91,28 @@ class Loss:
         self.n_lost += lost
         return lost
 
+    def draw(self, times: np.ndarray) -> np.ndarray:
+        """Whether each of the packets sent at ``times`` (in order) is lost: the same draws
+        and outcomes as :meth:`lost` called at each time, vectorised where the model allows."""
+        s, n = self.spec, len(times)
+        if s.kind == "bernoulli":
+            lost = self._u.take(n) < s.p
+        elif s.kind == "gilbert_elliott":
+            u = self._u.take(2 * n)
+            lost = np.zeros(n, dtype=bool)
+            bad = self.bad
+            for i, (u_state, u_loss) in enumerate(zip(u[0::2].tolist(), u[1::2].tolist())):
+                bad = not (u_state < s.p_bg) if bad else u_state < s.p_gb
+                lost[i] = u_loss < (s.loss_bad if bad else s.loss_good)
+            self.bad = bad
+        else:
+            lost = np.zeros(n, dtype=bool)
+        for start, end in s.outages:
+            lost |= (times >= start) & (times < end)
+        self.n_sent += n
+        self.n_lost += int(lost.sum())
+        return lost
+
 
 class Delay:
     """Transmission delay of one link, s."""
@@ -97,6 +128,15 @@ class Delay:
         if s.kind == "uniform":
             return s.min + (s.max - s.min) * self._u()
         return 0.0
+
+    def draw(self, n: int) -> np.ndarray:
+        """The delays of the next ``n`` packets: the same values as ``n`` calls."""
+        s = self.spec
+        if s.kind == "fixed":
+            return np.full(n, s.value)
+        if s.kind == "uniform":
+            return s.min + (s.max - s.min) * self._u.take(n)
+        return np.zeros(n)
 
 
 class Link:

@@ -1,9 +1,8 @@
-"""Streaming results: one CSV row per communication point, written as the run goes.
+"""Reading a run's results, and writing its JSON files atomically.
 
-Rows are buffered and flushed every ``flush_every`` rows (and on close; the master also flushes
-at least every second), so memory stays flat for any run length and a run that fails leaves
-every row before the failure on disk. Rows hold floats and ints (Booleans as 0/1), written
-with 17 significant digits (``%.17g``): every double reads back bit for bit.
+The results are written as the run goes by the observers of :mod:`cosim.observers`:
+``results.csv`` (one row per recorded communication point, every value with 17 significant
+digits, so every double reads back bit for bit) and/or ``results.npy``.
 """
 
 from __future__ import annotations
@@ -12,44 +11,6 @@ import csv
 import json
 import math
 from pathlib import Path
-
-
-class Recorder:
-    """Write ``columns`` then rows of numbers to ``path`` (a CSV file)."""
-
-    def __init__(self, path: Path, columns: list[str], *, flush_every: int = 200):
-        self.path = Path(path)
-        self.columns = list(columns)
-        self.flush_every = flush_every
-        self._file = open(self.path, "w", newline="")
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(self.columns)
-        self._format = ",".join(["%.17g"] * len(self.columns)) + "\n"
-        self._buffer: list[str] = []
-        self.n_rows = 0
-
-    def add(self, row: list[float]) -> None:
-        self._buffer.append(self._format % tuple(row))
-        self.n_rows += 1
-        if len(self._buffer) >= self.flush_every:
-            self.flush()
-
-    def flush(self) -> None:
-        if self._buffer:
-            self._file.writelines(self._buffer)
-            self._buffer.clear()
-        self._file.flush()
-
-    def close(self) -> None:
-        if not self._file.closed:
-            self.flush()
-            self._file.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 def write_json(path: Path, data: dict) -> None:
@@ -72,9 +33,12 @@ def _clean(x):
 
 
 def read_results(path: Path):
-    """results.csv as a dict of numpy arrays (column name -> values)."""
+    """results.csv (or results.npy) as a dict of numpy arrays (column name -> values)."""
     import numpy as np
 
+    if Path(path).suffix == ".npy":
+        data = np.load(path)
+        return {c: np.array(data[c]) for c in data.dtype.names}
     with open(path) as f:
         header = next(csv.reader(f))
     if not header:

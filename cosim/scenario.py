@@ -23,6 +23,7 @@ else:  # pragma: no cover
 BUNDLED_DIR = Path(__file__).resolve().parent / "scenarios"
 ORDERINGS = ("gauss-seidel", "jacobi")
 FMU_KINDS = ("python", "native")   # which kind of the bundled FMUs the master loads
+RESULT_FORMATS = ("csv", "npy", "csv+npy")
 ROLES = ("controller", "plant")
 LINKS = ("sensor", "actuator")
 _MISSING = object()
@@ -216,6 +217,7 @@ class Scenario:
     plots: dict
     raw: dict                # the validated data, overrides applied
     fmu_kind: str = "python"  # the bundled FMUs: 'python' (pythonfmu) or 'native' (C)
+    results: dict = field(default_factory=lambda: {"every": 1, "formats": ("csv",), "variables": None})
 
     def instance(self, name: str) -> InstanceSpec:
         for inst in self.instances:
@@ -342,6 +344,12 @@ def validate(data: dict, path: Path) -> Scenario:
     record = tuple(_ref(output, "record", r, names) for r in output.array("record", []))
     plots = {"enabled": output.boolean("plots", True),
              "xy": tuple(_ref(output, "xy", r, names) for r in output.array("xy", []))}
+    every = output.integer("every", 1)
+    if every < 1:
+        raise output.error("every", f"expected an integer >= 1 (record every k-th point), got {every}")
+    fmt = output.string("format", "csv", choices=RESULT_FORMATS)
+    chosen = [_ref(output, "variables", r, names) for r in output.array("variables", [])]
+    results = {"every": every, "formats": tuple(fmt.split("+")), "variables": tuple(chosen) or None}
     output.done()
     top.done()
     driven: dict[str, str] = {}
@@ -357,7 +365,7 @@ def validate(data: dict, path: Path) -> Scenario:
             driven[target] = f"signals[{k}]"
     return Scenario(name, description, path, duration, seed, ordering, timing, instances,
                     connections, signals, network, metrics, record, plots, copy.deepcopy(data),
-                    fmu_kind)
+                    fmu_kind, results)
 
 
 def _ref(table: Table, key: str, value: Any, names: set[str]) -> str:

@@ -93,7 +93,7 @@ def plan(grids: list[tuple[str, list]], seeds: list[int]) -> list[Point]:
 
 def _asset_paths(sc: Scenario, fmu_dir: Path) -> dict[str, Path]:
     """Key in the raw scenario -> the local file a run needs."""
-    from .master import BUNDLED_FMUS
+    from .system import BUNDLED_FMUS
 
     out = {}
     for inst in sc.instances:
@@ -326,7 +326,7 @@ class Sweep:
     # .......................................................................... specs
     def _specs(self, points: list[Point]):
         """Run specs and the files they need; points whose scenario is invalid become rows."""
-        from .master import BUNDLED_FMUS
+        from .system import BUNDLED_FMUS
         from .paths import ensure_built
 
         specs, assets, failed = [], {}, []

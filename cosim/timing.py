@@ -1,19 +1,37 @@
 """Timing models: the sequence of communication points (sampling instants) of a run.
 
 Every model is seeded and reproducible: the same seed gives the same instants on every
-machine (numpy's PCG64 generator).
+machine (numpy's PCG64 generator). ``points(duration)`` gives them all at once;
+``chunks(duration, size)`` gives the same instants, bit for bit, a block at a time, so that a
+run of any length needs memory for one block only: each block holds up to ``size`` intervals,
+and consecutive blocks share their boundary point.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Iterator
 
 import numpy as np
+
+CHUNK = 4096          # intervals per block of communication points
 
 
 class TimingError(ValueError):
     """A timing model is given values it cannot use."""
+
+
+def _blocks(t: np.ndarray, size: int) -> Iterator[np.ndarray]:
+    """The points ``t`` as blocks of ``size`` intervals sharing their boundary points."""
+    for k in range(0, len(t) - 1, size):
+        yield t[k:k + size + 1]
+
+
+def _check_size(size: int) -> int:
+    if not isinstance(size, int) or size < 1:
+        raise TimingError(f"chunk size = {size!r}: expected an integer >= 1")
+    return size
 
 
 def _positive(name: str, value: float) -> float:
@@ -39,6 +57,17 @@ class FixedTiming:
         t = np.arange(n + 1, dtype=float) * self.step
         t[-1] = duration
         return t
+
+    def chunks(self, duration: float, size: int = CHUNK) -> Iterator[np.ndarray]:
+        """:meth:`points` in blocks of ``size`` intervals."""
+        duration, size = _positive("duration", duration), _check_size(size)
+        n = max(1, math.ceil(duration / self.step - 1e-9))
+        for k0 in range(0, n, size):
+            k1 = min(n, k0 + size)
+            t = np.arange(k0, k1 + 1, dtype=float) * self.step
+            if k1 == n:
+                t[-1] = duration
+            yield t
 
 
 @dataclass(frozen=True)
@@ -67,6 +96,29 @@ class UniformTiming:
         t = t[: n + 1].copy()
         t[-1] = duration
         return t
+
+    def chunks(self, duration: float, size: int = CHUNK) -> Iterator[np.ndarray]:
+        """:meth:`points` in blocks of ``size`` intervals: the same draws in the same order,
+        the same sequential sums (each block's cumulative sum starts from the last point)."""
+        duration, size = _positive("duration", duration), _check_size(size)
+        rng = np.random.default_rng(self.seed)
+        limit = duration - 1e-9 * self.max
+        start = np.zeros(1)
+        if limit <= 0.0:                      # the first point is already the end
+            yield np.array([0.0, duration])
+            return
+        while True:
+            h = rng.uniform(self.min, self.max, size=size) if self.max > self.min \
+                else np.full(size, self.min)
+            t = np.cumsum(np.concatenate((start, h)))
+            stop = int(np.searchsorted(t, limit, side="left"))
+            if stop <= size:                  # t[stop] is the first point at the end
+                t = t[: stop + 1].copy()
+                t[-1] = duration
+                yield t
+                return
+            yield t
+            start = t[-1:]
 
 
 @dataclass(frozen=True)
@@ -123,3 +175,17 @@ class ReplayTiming:
         if len(t) < 2:
             raise TimingError(f"timing.file = {self.file!r}: no interval within duration {duration} s")
         return t
+
+    def chunks(self, duration: float, size: int = CHUNK) -> Iterator[np.ndarray]:
+        """:meth:`points` in blocks of ``size`` intervals (the file is read whole)."""
+        size = _check_size(size)
+        return _blocks(self.points(duration), size)
+
+
+def timing_model(spec, seed: np.random.SeedSequence):
+    """The timing model of a scenario's ``[timing]`` (a :class:`~cosim.scenario.TimingSpec`)."""
+    if spec.kind == "fixed":
+        return FixedTiming(spec.step)
+    if spec.kind == "uniform":
+        return UniformTiming(spec.min, spec.max, seed=seed)
+    return ReplayTiming(str(spec.file), spec.column)
