@@ -60,7 +60,8 @@ def _run(args: argparse.Namespace) -> int:
     scenario = load(args.scenario, _overrides(args))
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     result = run_scenario(scenario, out, fmu_dir=args.fmu_dir, plots=False if args.no_plots else None,
-                          max_wall_time=args.max_wall_time, hard_timeout=args.max_wall_time is not None)
+                          max_wall_time=args.max_wall_time, hard_timeout=args.max_wall_time is not None,
+                          progress=args.progress)
     m = result.metrics
     if result.rebuilt:
         print(f"built the FMUs ({', '.join(result.rebuilt)}): they were missing or stale")
@@ -87,7 +88,8 @@ def _sweep(args: argparse.Namespace) -> int:
     sweep = Sweep(args.scenario, grids, seeds=args.seeds, out_dir=out, workers=args.workers,
                   scheduler=args.scheduler, resume=args.resume, overrides=_overrides(args),
                   fmu_dir=args.fmu_dir, max_wall_time=args.max_wall_time,
-                  keep_results=args.keep_results, plot=args.plot, plot_axis=args.plot_axis)
+                  keep_results=args.keep_results, plot=args.plot, plot_axis=args.plot_axis,
+                  batch=args.batch)
     where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} worker(s)"
     print(f"sweep of {scenario_name}: {len(sweep.points)} runs"
           f" ({' x '.join(str(len(v)) for _, v in grids) or '1'} grid points x {args.seeds} seeds) on {where}")
@@ -140,6 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario value by its dotted path, e.g. timing.max=0.15")
     run.add_argument("--no-plots", action="store_true", help="do not draw the PNG figures")
+    run.add_argument("--progress", action="store_true",
+                     help="print how far the run is (simulated time, steps) every 2 s")
     run.add_argument("--fmu-kind", choices=FMU_KINDS,
                      help="which kind of the bundled FMUs to load: python (pythonfmu) or native (C);"
                           " default: the scenario's master.fmu_kind, else python")
@@ -164,6 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--plot", default="rmse_tracking", help="metric to plot (default rmse_tracking)")
     sw.add_argument("--plot-axis", help="grid key on the x axis (default: the first --grid)")
     sw.add_argument("--keep-results", action="store_true", help="also keep each run's results.csv")
+    sw.add_argument("--batch", type=int,
+                    help="runs per Dask task (default: about 4 tasks per worker, at most 16 runs)")
     sw.add_argument("--fmu-kind", choices=FMU_KINDS,
                      help="which kind of the bundled FMUs to load: python (pythonfmu) or native (C);"
                           " default: the scenario's master.fmu_kind, else python")

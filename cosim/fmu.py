@@ -160,6 +160,30 @@ class LogRecord:
     message: str
 
 
+class FMU2SlaveCached(FMU2Slave):
+    """fmpy's FMU2Slave, its FMI function prototypes worked out once per process.
+
+    fmpy derives the ctypes argument and result types of every FMI function from its own
+    method annotations with ``inspect.signature`` each time a slave is made: ~3.5 ms per
+    instance, half the fixed cost of a short run in a sweep. The types depend on nothing but
+    fmpy, so they are derived once and then only attached to each new library's functions.
+    """
+
+    _prototypes: dict | None = None   # (fmpy picks the FMI version from the class name: FMU2...)
+
+    def _loadFunctions(self) -> None:
+        protos = FMU2SlaveCached._prototypes
+        if protos is None:
+            super()._loadFunctions()
+            FMU2SlaveCached._prototypes = {n: (f.argnames, f.argtypes, f.restype)
+                                      for n, f in self._functions.items()}
+            return
+        for name, (argnames, argtypes, restype) in protos.items():
+            f = getattr(self.dll, name)
+            f.argnames, f.argtypes, f.restype = argnames, argtypes, restype
+            self._functions[name] = f
+
+
 class Slave:
     """One instance of a co-simulation FMU. Every call is checked; failures raise FMUError."""
 
@@ -172,7 +196,7 @@ class Slave:
         self.n_logged = 0
         self.time: float | None = None
         self._callbacks = self._make_callbacks()
-        self._slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
+        self._slave = FMU2SlaveCached(guid=fmu.guid, unzipDirectory=str(fmu.unzip_dir),
                                 modelIdentifier=fmu.model_identifier, instanceName=instance_name)
         self._instantiated = False
         self.fatal = False      # after fmi2Fatal the instance must not be called again

@@ -75,19 +75,21 @@ class Master:
                  plots: bool | None = None, max_wall_time: float | None = None,
                  fmu_loader=None, build: bool = True, max_discard_retries: int = 8,
                  hard_timeout: bool = False, hard_grace_s: float = 2.0, progress: bool = False,
-                 chunk: int = CHUNK):
+                 chunk: int = CHUNK, record: bool = True):
         """``max_wall_time`` (s) stops the run between two steps once exceeded. With
         ``hard_timeout`` a watchdog also ends the *process* ``hard_grace_s`` later if an FMU
         call never returns (results flushed, metrics.json written, exit status 124): for
         command-line runs, where a hung FMU must not hang the tool. ``fmu_loader(path)`` supplies
         (cached) FMU files, ``build = False`` never (re)builds the bundled FMUs (sweeps);
-        ``progress`` prints how far the run is; ``chunk``: steps per block."""
+        ``progress`` prints how far the run is; ``chunk``: steps per block; ``record = False``
+        writes no results file (metrics only: what a sweep keeps)."""
         self.scenario = scenario
         self.out_dir = Path(out_dir)
         self.fmu_dir, self.fmu_loader, self.build = fmu_dir, fmu_loader, build
         self.plots = scenario.plots["enabled"] if plots is None else plots
         self.max_wall_time, self.hard_timeout, self.hard_grace_s = max_wall_time, hard_timeout, hard_grace_s
         self.max_discard_retries, self.progress, self.chunk = max_discard_retries, progress, chunk
+        self.record = record
         self.loop_wall_s: float | None = None
         self.n_steps = 0
 
@@ -119,7 +121,8 @@ class Master:
         out.mkdir(parents=True, exist_ok=True)
         for stale in ("results.csv", "results.npy", "metrics.json"):
             (out / stale).unlink(missing_ok=True)
-        write_json(out / "scenario.json", {"file": str(sc.file), **sc.raw})
+        if self.record:
+            write_json(out / "scenario.json", {"file": str(sc.file), **sc.raw})
         opts = sc.results
         chosen = None
         if opts["variables"]:
@@ -128,8 +131,8 @@ class Master:
                 raise ScenarioError(sc.file, "output.variables", f"{missing[0]}: not a column of this"
                                     f" run (expected one of {', '.join(plan.columns[2:])})")
             chosen = [0, 1] + [plan.columns.index(v) for v in dict.fromkeys(opts["variables"])]
-        results = Results(out, list(plan.columns), formats=opts["formats"], every=opts["every"],
-                          chosen=chosen)
+        results = Results(out, list(plan.columns), formats=opts["formats"] if self.record else (),
+                          every=opts["every"], chosen=chosen)
         metrics = Metrics(list(plan.columns), sc.metrics, valid_flag_of=dict(plan.flag_of_error))
         watchers = [results, metrics] + ([Progress(sc.name, sc.duration)] if self.progress else [])
         return results, metrics, watchers

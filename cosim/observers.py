@@ -121,6 +121,9 @@ class Results:
                 self.files.append(CsvFile(Path(out_dir) / "results.csv", names))
             if "npy" in formats:
                 self.files.append(NpyFile(Path(out_dir) / "results.npy", names))
+        except OSError as exc:
+            self.close()
+            raise ResultsError(f"{exc.filename or out_dir}: cannot be written ({exc.strerror})") from None
         except BaseException:
             self.close()
             raise

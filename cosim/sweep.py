@@ -6,7 +6,8 @@ process per core by default, or an existing cluster (``--scheduler tcp://host:po
 workers need not share a file system with the client: every file a run needs (the FMUs, a
 replayed timestamp file, CSV signals) is read by the client, sent once to each worker
 (``scatter(broadcast=True)``) and cached there by content hash; each worker process extracts
-and loads each FMU once and reuses it for all its runs.
+and loads each FMU once and reuses it for all its runs (``cosim.worker``). Short runs go in
+batches, about four tasks per worker, so that the scheduler's cost per task is paid per batch.
 
 ``sweep.csv`` gets one row per run as runs finish (grid values, seed, every metric, status,
 error), so an interrupted or crashed sweep keeps what was done and ``--resume`` skips it.
@@ -15,29 +16,22 @@ error), so an interrupted or crashed sweep keeps what was done and ``--resume`` 
 
 from __future__ import annotations
 
-import atexit
 import csv
-import ctypes
 import hashlib
 import itertools
 import json
 import math
 import os
-import shutil
-import socket
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .scenario import Scenario, ScenarioError, load, parse_override, validate
+from .scenario import Scenario, ScenarioError, load, parse_override
+from .summary import plot_metric, write_summary
+from .worker import METRIC_KEYS, run_points
 
-METRIC_KEYS = ("rmse_tracking", "rmse_model_error", "max_abs_model_error",
-               "frac_model_error_within_resolution", "rms_u_trk", "n_steps", "n_lost",
-               "n_lost_sensor", "n_lost_actuator", "mean_interval_s", "min_interval_s",
-               "max_interval_s", "t_end", "wall_time_s")
 ASSET = "asset://"
 
 
@@ -107,95 +101,6 @@ def _asset_paths(sc: Scenario, fmu_dir: Path) -> dict[str, Path]:
     return out
 
 
-def _set_raw(raw: dict, key: str, value: str) -> None:
-    node: Any = raw
-    parts = key.split(".")
-    for i, part in enumerate(parts[:-1]):
-        node = node[int(part)] if isinstance(node, list) else node[part]
-    last = parts[-1]
-    if isinstance(node, list):
-        node[int(last)] = value
-    else:
-        node[last] = value
-
-
-# ------------------------------------------------------------------------------ the worker side
-_CACHE: dict[str, Any] = {"dir": None, "fmus": {}, "libs": [], "loads": 0, "runs": 0}
-
-
-def _cache_dir() -> Path:
-    if _CACHE["dir"] is None:
-        _CACHE["dir"] = Path(tempfile.mkdtemp(prefix="emc_cosim_worker_"))
-        atexit.register(_cleanup)
-    return _CACHE["dir"]
-
-
-def _cleanup() -> None:
-    for f in _CACHE["fmus"].values():
-        f.close()
-    if _CACHE["dir"] is not None:
-        shutil.rmtree(_CACHE["dir"], ignore_errors=True)
-
-
-def _materialize(digest: str, name: str, data: bytes) -> Path:
-    path = _cache_dir() / digest / name
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".part")
-        tmp.write_bytes(data)
-        tmp.replace(path)
-    return path
-
-
-def _cached_fmu(path: Path):
-    """Each FMU once per process: extracted once, its library kept loaded between runs."""
-    from fmpy import platform, sharedLibraryExtension
-
-    from .fmu import FMUFile
-
-    key = str(path)
-    f = _CACHE["fmus"].get(key)
-    if f is None:
-        f = FMUFile(path)
-        lib = f.unzip_dir / "binaries" / platform / f"{f.model_identifier}{sharedLibraryExtension}"
-        _CACHE["libs"].append(ctypes.CDLL(str(lib)))      # never unloaded by freeInstance
-        _CACHE["fmus"][key] = f
-        _CACHE["loads"] += 1
-    return f
-
-
-def run_point(spec: dict, assets: dict[str, bytes]) -> dict:
-    """Run one point on a worker; never raises: a failure is a row with its error."""
-    from .master import Master
-
-    row = {"run_id": spec["run_id"], "status": "failed", "error": ""}
-    start = time.perf_counter()
-    out_dir = None
-    try:
-        raw = json.loads(spec["raw"])
-        for key, (digest, name) in spec["assets"].items():
-            _set_raw(raw, key, str(_materialize(digest, name, assets[digest])))
-        scenario = validate(raw, Path(spec["file"]))
-        out_dir = Path(tempfile.mkdtemp(prefix="run_", dir=_cache_dir()))
-        result = Master(scenario, out_dir, plots=False, max_wall_time=spec.get("max_wall_time"),
-                        fmu_loader=_cached_fmu, build=False).run()
-        row.update({k: result.metrics.get(k) for k in METRIC_KEYS})
-        row["status"] = result.status
-        row["error"] = result.error or ""
-        if spec.get("keep_results"):
-            row["_results_csv"] = (out_dir / "results.csv").read_text()
-    except Exception as exc:  # a row, never a lost sweep
-        row["error"] = f"{type(exc).__name__}: {exc}"
-    finally:
-        if out_dir is not None:
-            shutil.rmtree(out_dir, ignore_errors=True)
-    _CACHE["runs"] += 1
-    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
-    row["fmu_loads"] = _CACHE["loads"]
-    row["run_wall_s"] = time.perf_counter() - start
-    return row
-
-
 # ------------------------------------------------------------------------------ the client side
 class Progress:
     """Runs done / total, failures and ETA on one line (stderr)."""
@@ -252,7 +157,7 @@ class Sweep:
                  resume: bool = False, overrides: list[str] | tuple = (), fmu_dir: Path | None = None,
                  max_wall_time: float | None = None, keep_results: bool = False,
                  progress: bool = True, plot: str | None = "rmse_tracking", client=None,
-                 label: str = "", plot_axis: str | None = None):
+                 label: str = "", plot_axis: str | None = None, batch: int | None = None):
 
         if seeds < 1:
             raise SweepError(f"--seeds {seeds}: expected an integer >= 1")
@@ -278,6 +183,9 @@ class Sweep:
             raise SweepError(f"--plot-axis {plot_axis!r}: expected one of the grid keys {keys}")
         self.plot_axis = plot_axis or (keys[0] if keys else None)
         self.client = client                 # an existing dask Client (kept open), or None
+        if batch is not None and (not isinstance(batch, int) or batch < 1):
+            raise SweepError(f"batch = {batch!r}: expected an integer >= 1 (runs per task)")
+        self.batch = batch                   # runs per task (None: about 4 tasks per worker)
         self.label = label
         self.columns = ["run_id"] + [k for k, _ in grids] + ["seed", "status", "error", *METRIC_KEYS,
                                                               "worker", "fmu_loads", "run_wall_s"]
@@ -369,9 +277,14 @@ class Sweep:
             return self.client, None
         if self.scheduler:
             return Client(self.scheduler, timeout="20s"), None
+        import dask
+
         n = self.workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40)
+        # no statistical profiler in the workers: its thread samples every stack every 10 ms,
+        # taking the GIL from the run (nothing here reads its profiles)
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=40)
         return Client(cluster), cluster
 
     @staticmethod
@@ -388,6 +301,21 @@ class Sweep:
             futures = client.scatter([assets[d] for d in missing], broadcast=True, hash=False)
             cache.update(zip(missing, futures))
         return cache
+
+    def _record(self, row: dict, point: Point, progress, n_done: int, n_failed: int):
+        """One finished run: its row in sweep.csv (and its results.csv if kept)."""
+        row.update(dict(point.grid))
+        row["seed"] = point.seed
+        results_csv = row.pop("_results_csv", None)
+        if results_csv is not None:
+            run_dir = self.out_dir / "runs" / hashlib.sha1(point.run_id.encode()).hexdigest()[:12]
+            run_dir.mkdir(parents=True, exist_ok=True)
+            (run_dir / "results.csv").write_text(results_csv)
+            (run_dir / "run_id.txt").write_text(point.run_id + "\n")
+        self._append([row])
+        bad = row.get("status") != "ok"
+        progress.update(bad)
+        return n_done + 1, n_failed + bad
 
     def run(self) -> SweepResult:
         start = time.perf_counter()
@@ -407,34 +335,25 @@ class Sweep:
             try:
                 shipped = self._ship(client, assets)
                 by_key = {}
-                for spec, point in specs:
-                    needed = {d: shipped[d] for d, _ in spec["assets"].values()}
-                    fut = client.submit(run_point, spec, needed, pure=False,
-                                        key=f"run-{hashlib.sha1(spec['run_id'].encode()).hexdigest()[:12]}"
-                                            f"-{time.time_ns()}")
-                    by_key[fut.key] = point
+                for batch in _batches(specs, self.batch or _batch_size(len(specs), client)):
+                    needed = {d: shipped[d] for spec, _ in batch for d, _ in spec["assets"].values()}
+                    first = batch[0][0]["run_id"]
+                    fut = client.submit(run_points, [spec for spec, _ in batch], needed, pure=False,
+                                        key=f"runs-{hashlib.sha1(first.encode()).hexdigest()[:12]}"
+                                            f"-{len(batch)}-{time.time_ns()}")
+                    by_key[fut.key] = [point for _, point in batch]
                     futures.append(fut)
                 for fut in as_completed(futures):
-                    point = by_key[fut.key]
+                    points = by_key[fut.key]
                     try:
-                        row = fut.result()
+                        rows = fut.result()
                     except Exception as exc:          # the worker died, say
-                        row = {"run_id": point.run_id, "status": "failed",
-                               "error": f"{type(exc).__name__}: {exc}"}
-                    row.update(dict(point.grid))
-                    row["seed"] = point.seed
-                    results_csv = row.pop("_results_csv", None)
-                    if results_csv is not None:
-                        run_dir = self.out_dir / "runs" / hashlib.sha1(point.run_id.encode()).hexdigest()[:12]
-                        run_dir.mkdir(parents=True, exist_ok=True)
-                        (run_dir / "results.csv").write_text(results_csv)
-                        (run_dir / "run_id.txt").write_text(point.run_id + "\n")
-                    self._append([row])
-                    n_done += 1
-                    bad = row.get("status") != "ok"
-                    n_failed += bad
-                    progress.update(bad)
+                        rows = [{"run_id": point.run_id, "status": "failed",
+                                 "error": f"{type(exc).__name__}: {exc}"} for point in points]
+                    for row, point in zip(rows, points):
+                        n_done, n_failed = self._record(row, point, progress, n_done, n_failed)
             except KeyboardInterrupt:
+
                 interrupted = True
                 for fut in futures:
                     fut.cancel()
@@ -455,73 +374,11 @@ class Sweep:
                            len(self.points) - len(todo), interrupted, time.perf_counter() - start)
 
 
-# ------------------------------------------------------------------------------ summary, plot
-def _number(x: str) -> float | None:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
+def _batch_size(n_runs: int, client) -> int:
+    """Runs per task: about four tasks per worker thread (load balance), at most 16 runs."""
+    threads = max(1, sum(client.nthreads().values()))
+    return max(1, min(16, math.ceil(n_runs / (4 * threads))))
 
 
-def write_summary(sweep_csv: Path, summary_csv: Path, grid_keys: list[str]) -> list[dict]:
-    """Per grid point: n_runs, n_ok, n_failed and mean, std, min, max of each metric (ok runs)."""
-    with open(sweep_csv, newline="") as f:
-        rows = list(csv.DictReader(f))
-    groups: dict[tuple, list[dict]] = {}
-    for row in rows:
-        groups.setdefault(tuple(row.get(k, "") for k in grid_keys), []).append(row)
-    out = []
-    for key, members in groups.items():
-        ok = [r for r in members if r.get("status") == "ok"]
-        entry = dict(zip(grid_keys, key))
-        entry.update({"n_runs": len(members), "n_ok": len(ok), "n_failed": len(members) - len(ok)})
-        for m in METRIC_KEYS:
-            vals = [v for v in (_number(r.get(m)) for r in ok) if v is not None]
-            n = len(vals)
-            mean = sum(vals) / n if n else None
-            std = math.sqrt(sum((v - mean) ** 2 for v in vals) / (n - 1)) if n > 1 else (0.0 if n else None)
-            entry.update({f"{m}_mean": mean, f"{m}_std": std,
-                          f"{m}_min": min(vals) if n else None, f"{m}_max": max(vals) if n else None})
-        out.append(entry)
-    out.sort(key=lambda e: [(_number(e[k]) if _number(e[k]) is not None else math.inf, str(e[k]))
-                            for k in grid_keys])
-    columns = grid_keys + ["n_runs", "n_ok", "n_failed"] + [f"{m}_{s}" for m in METRIC_KEYS
-                                                          for s in ("mean", "std", "min", "max")]
-    with open(summary_csv, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(columns)
-        for e in out:
-            w.writerow(["" if e.get(c) is None else e.get(c) for c in columns])
-    return out
-
-
-def plot_metric(summary_csv: Path, metric: str, axis: str, grid_keys: list[str], path: Path) -> Path:
-    """``metric`` (mean ± std over seeds) against grid ``axis``, one line per other combination."""
-    from .plots import _pyplot, save_figure
-
-    if f"{metric}_mean" not in ("".join(f"{m}_mean," for m in METRIC_KEYS)).split(","):
-        raise KeyError(f"unknown metric {metric!r} (metrics: {', '.join(METRIC_KEYS)})")
-    with open(summary_csv, newline="") as f:
-        rows = list(csv.DictReader(f))
-    others = [k for k in grid_keys if k != axis]
-    lines: dict[tuple, list] = {}
-    for r in rows:
-        x, y = _number(r[axis]), _number(r[f"{metric}_mean"])
-        if x is None or y is None:
-            continue
-        lines.setdefault(tuple(r[k] for k in others), []).append((x, y, _number(r[f"{metric}_std"]) or 0.0))
-    if not lines:
-        raise ValueError(f"no numeric {axis} / {metric} values to plot")
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for label, pts in sorted(lines.items()):
-        pts.sort()
-        ax.errorbar([p[0] for p in pts], [p[1] for p in pts], yerr=[p[2] for p in pts], marker="o",
-                    capsize=3, label=", ".join(f"{k}={v}" for k, v in zip(others, label)) or None)
-    ax.set_xlabel(axis)
-    ax.set_ylabel(f"{metric} (mean ± std over seeds)")
-    ax.grid(alpha=0.3)
-    if others:
-        ax.legend(fontsize=8)
-    return save_figure(fig, path)
+def _batches(items: list, size: int) -> list[list]:
+    return [items[k:k + size] for k in range(0, len(items), size)]

@@ -144,12 +144,32 @@ def test_ctrl_c_keeps_the_finished_runs(tmp_path, fmus_dir, monkeypatch):
             yield fut
 
     monkeypatch.setattr(distributed, "as_completed", interrupted_after_one)
-    _, result = sweep(tmp_path, seeds=2, workers=1, fmu_dir=fmus_dir)
-    assert result.interrupted and result.n_done == 1
-    assert len(rows(tmp_path / "sw/sweep.csv")) == 1
+    _, result = sweep(tmp_path, seeds=2, workers=1, fmu_dir=fmus_dir, batch=3)
+    assert result.interrupted and result.n_done == 3          # the first task's batch
+    assert len(rows(tmp_path / "sw/sweep.csv")) == 3
     monkeypatch.setattr(distributed, "as_completed", real)
     _, resumed = sweep(tmp_path, seeds=2, workers=1, fmu_dir=fmus_dir, resume=True)
-    assert (resumed.n_skipped, resumed.n_done) == (1, 7)
+    assert (resumed.n_skipped, resumed.n_done) == (3, 5)
+
+
+def test_short_runs_are_batched_into_few_tasks(tmp_path, fmus_dir, monkeypatch):
+    """About four tasks per worker (at most 16 runs each): the scheduler's cost per task is
+    paid per batch, not per run; every run still gets its own row."""
+    from cosim import sweep as sweep_module
+
+    sizes = []
+    real = sweep_module._batches
+
+    def spy(items, size):
+        sizes.append(size)
+        return real(items, size)
+
+    monkeypatch.setattr(sweep_module, "_batches", spy)
+    _, result = sweep(tmp_path, seeds=4, workers=1, fmu_dir=fmus_dir)      # 16 runs
+    assert sizes == [4] and result.n_done == 16 and result.n_failed == 0
+    assert len(rows(tmp_path / "sw/sweep.csv")) == 16
+    with pytest.raises(SweepError, match="batch = 0"):
+        sweep(tmp_path, sub="bad", batch=0)
 
 
 def _free_port() -> int:
