@@ -36,19 +36,37 @@ class NonFiniteOutput(FMUError):
     """An FMU output a NaN or an infinity."""
 
 
+class _Raw(ctypes._CFuncPtr):
+    """An FMI function called with arguments that are ctypes objects already: ctypes then
+    converts nothing (fmpy's prototypes make every call check and convert each argument,
+    ~0.3 µs of a ~0.7 µs call). The loop keeps the objects (component pointer, sizes, t and h)
+    and refills them, so the same C call is made."""
+
+    _flags_ = ctypes._FUNCFLAG_CDECL
+    _restype_ = ctypes.c_int
+
+
+def _raw(fn) -> _Raw:
+    """The function of fmpy's ``fn`` (same library, same address) without prototype."""
+    return _Raw(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
 class Live:
     """One instance bound to its slave: the ctypes calls of its batches, its links, its queue."""
 
     def __init__(self, ip, slave, links: list):
         functions, comp = slave._slave._functions, slave._slave.component
         self.plan, self.name, self.slave, self.controller = ip, ip.name, slave, ip.controller
-        self.do_step = functions["fmi2DoStep"]
+        self.do_step = functions["fmi2DoStep"]            # for the rare paths (floats)
         self.comp = comp
-        self.reads = [(functions[f"fmi2Get{b.type}"], comp, (ctypes.c_uint * len(b.vrs))(*b.vrs),
-                       len(b.vrs), (_CTYPES[b.type] * len(b.vrs))(), b.start, b.stop,
-                       b.type == "Real", b) for b in ip.reads]
-        self.writes = [[functions[f"fmi2Set{b.type}"], comp, (ctypes.c_uint * len(b.vrs))(*b.vrs),
-                        len(b.vrs), (_CTYPES[b.type] * len(b.vrs))(), b.start, b.stop, None,
+        self.raw_step, self.ptr = _raw(functions["fmi2DoStep"]), ctypes.c_void_p(comp)
+        self.reads = [(_raw(functions[f"fmi2Get{b.type}"]), self.ptr,
+                       (ctypes.c_uint * len(b.vrs))(*b.vrs), ctypes.c_size_t(len(b.vrs)),
+                       (_CTYPES[b.type] * len(b.vrs))(), b.start, b.stop, b.type == "Real", b)
+                      for b in ip.reads]
+        self.writes = [[_raw(functions[f"fmi2Set{b.type}"]), self.ptr,
+                        (ctypes.c_uint * len(b.vrs))(*b.vrs), ctypes.c_size_t(len(b.vrs)),
+                        (_CTYPES[b.type] * len(b.vrs))(), b.start, b.stop, None,
                         f"fmi2Set{b.type}"] for b in ip.writes]
         sensors = [links[i] for i in ip.sensors]
         self.copies = [(lk.plan.dst, lk.plan.src) for lk in sensors
@@ -144,6 +162,20 @@ class Run:
             if lk.link is not None and (lk.plan.lossy or lk.plan.delayed or lk.plan.kind == "actuator"):
                 lk.draw(times)
 
+    def steps(self, insts: list) -> list[tuple]:
+        """Per instance, everything the loop touches, in the order the loop unpacks it."""
+        return [(i, i.slave, i.copies, i.networked, i.writes, i.raw_step, i.ptr, i.reads,
+                 i.commands, i.plan.held_direct, i.plan.queued) for i in insts]
+
+    def sample_signals(self, times) -> list[tuple[int, list]]:
+        """The reference signals at each of ``times`` (in order, once each: a signal may
+        integrate), as (slot, values) per signal target."""
+        out = []
+        for fn, slots in self.signals:
+            values = [fn(t) for t in times]
+            out += [(s, [v[i] for v in values]) for i, s in enumerate(slots)]
+        return out
+
     def failure(self, exc: FMICallException) -> FMUError:
         inst = self.current
         return inst.slave.failure(exc, self.t, inst.mark)
@@ -184,76 +216,114 @@ def write(run: Run, inst: Live) -> None:
             w[7] = new
 
 
-def gauss_seidel(run: Run, times: list, rows: list, clock, deadline: float) -> int:
+def gauss_seidel(run: Run, times: list, signals: list, rows: list, clock, deadline: float) -> int:
     """Steps ``times[0] .. times[-2]`` (each over the interval to the next point), controllers
-    then plants, a row per step into ``rows``; returns how many steps it made, fewer when
+    then plants, a row per step appended to ``rows`` (a flat ``array('d')``); ``signals`` are the reference values sampled at
+    those times (:meth:`Run.sample_signals`). Returns how many steps it made, fewer when
     ``clock()`` passed ``deadline`` (time to flush the rows, or the run's wall-clock limit).
 
-    Dense on purpose (the hot path, see the module docstring): per step, for each FMU, the
-    sensor copies, the changed inputs, doStep, the outputs, in as few Python operations as the
-    semantics allow.
+    Dense on purpose (the hot path, see the module docstring): per step and FMU, the sensor
+    copies, the inputs that changed, doStep, the outputs, with every lookup done before the
+    loop (the tuples of Run.steps) and the rare cases one test away.
     """
-    vals, signals, pre_get, post_get = run.vals, run.signals, run.pre, run.post
-    ctrls, plants, append = run.controllers, run.plants, rows.append
-    for k in range(len(times) - 1):
-        t = times[k]
-        h = times[k + 1] - t
-        run.t = vals[TIME] = t
-        vals[INTERVAL] = h
-        for fn, slots in signals:                # reference signals, sampled at t_k
-            for s, value in zip(slots, fn(t)):
-                vals[s] = value
-        pre = pre_get(vals)                      # plant outputs at t_k
-        for inst in ctrls:
-            run.current = inst
-            inst.mark = inst.slave.n_logged
-            for d, s in inst.copies:
-                vals[d] = vals[s]
-            if inst.networked:
-                sense(run, inst, k, t)
-            write(run, inst)
-            status = inst.do_step(inst.comp, t, h, 1)
-            if status > 1:
-                raise FMICallException("fmi2DoStep", status)
-            read(run, inst, t + h)
-            if inst.commands:
-                send(run, inst, k, t)
-        for inst in plants:
-            run.current = inst
-            inst.mark = inst.slave.n_logged
-            for d, s in inst.copies:
-                vals[d] = vals[s]
-            if inst.networked:
-                sense(run, inst, k, t)
-            write(run, inst)
-            for src, held in inst.plan.held_direct:
-                vals[held] = vals[src]
-            if inst.plan.queued:
-                step_queued(run, inst, t, h)
-            else:
-                status = inst.do_step(inst.comp, t, h, 1)
+    vals, pre_get, post_get, extend = run.vals, run.pre, run.post, rows.extend
+    ctrls, plants = run.steps(run.controllers), run.steps(run.plants)
+    t_arg, h_arg, true = ctypes.c_double(), ctypes.c_double(), ctypes.c_int(1)
+    k, inst = 0, None
+    try:
+        for k in range(len(times) - 1):
+            t = times[k]
+            h = times[k + 1] - t
+            run.t = vals[TIME] = t_arg.value = t
+            vals[INTERVAL] = h_arg.value = h
+            for s, values in signals:            # reference signals, sampled at t_k
+                vals[s] = values[k]
+            pre = pre_get(vals)                  # plant outputs at t_k
+            for inst, slave, copies, networked, writes, do_step, comp, reads, commands, held, \
+                    queued in ctrls:
+                inst.mark = slave.n_logged
+                for d, s in copies:
+                    vals[d] = vals[s]
+                if networked:
+                    sense(run, inst, k, t)
+                for w in writes:                 # the inputs that changed since last set
+                    new = vals[w[5]:w[6]]
+                    if new != w[7]:
+                        w[4][:] = new
+                        status = w[0](comp, w[2], w[3], w[4])
+                        if status > 1:
+                            raise FMICallException(w[8], status)
+                        w[7] = new
+                status = do_step(comp, t_arg, h_arg, true)
                 if status > 1:
-                    retry_discarded(run, inst, t, h, status)
-            read(run, inst, t + h)
-        append(pre + post_get(vals))
-        if clock() > deadline:
-            return k + 1
+                    raise FMICallException("fmi2DoStep", status)
+                for fn, _, vr, n, buf, a, b, real, batch in reads:
+                    status = fn(comp, vr, n, buf)
+                    if status > 1:
+                        raise FMICallException(f"fmi2Get{batch.type}", status)
+                    got = buf[:]
+                    if real:
+                        x = sum(got)
+                        if x - x != 0.0:         # nan or inf among them (or a sum overflowing)
+                            _check_finite(run, inst, batch, got, t + h)
+                    vals[a:b] = got
+                if commands:
+                    send(run, inst, k, t)
+            for inst, slave, copies, networked, writes, do_step, comp, reads, commands, held, \
+                    queued in plants:
+                inst.mark = slave.n_logged
+                for d, s in copies:
+                    vals[d] = vals[s]
+                if networked:
+                    sense(run, inst, k, t)
+                for w in writes:
+                    new = vals[w[5]:w[6]]
+                    if new != w[7]:
+                        w[4][:] = new
+                        status = w[0](comp, w[2], w[3], w[4])
+                        if status > 1:
+                            raise FMICallException(w[8], status)
+                        w[7] = new
+                for src, dst in held:            # the command held at t_k
+                    vals[dst] = vals[src]
+                if queued:
+                    step_queued(run, inst, t, h)
+                else:
+                    status = do_step(comp, t_arg, h_arg, true)
+                    if status > 1:
+                        retry_discarded(run, inst, t, h, status)
+                for fn, _, vr, n, buf, a, b, real, batch in reads:
+                    status = fn(comp, vr, n, buf)
+                    if status > 1:
+                        raise FMICallException(f"fmi2Get{batch.type}", status)
+                    got = buf[:]
+                    if real:
+                        x = sum(got)
+                        if x - x != 0.0:
+                            _check_finite(run, inst, batch, got, t + h)
+                    vals[a:b] = got
+            extend(pre)
+            extend(post_get(vals))
+            if not k & 15 and clock() > deadline:
+                return k + 1
+    except BaseException:
+        run.current = inst                       # who failed, for the error's messages
+        raise
     return len(times) - 1
 
 
-def jacobi(run: Run, times: list, rows: list, clock, deadline: float) -> int:
+def jacobi(run: Run, times: list, signals: list, rows: list, clock, deadline: float) -> int:
     """As :func:`gauss_seidel`, but every FMU steps from the values of t_k: the sensor and
     command packets of t_k are formed from one snapshot before anything steps."""
-    vals, signals, pre_get, post_get = run.vals, run.signals, run.pre, run.post
-    insts, ctrls, append = run.insts, run.controllers, rows.append
+    vals, pre_get, post_get = run.vals, run.pre, run.post
+    insts, ctrls, extend = run.insts, run.controllers, rows.extend
     for k in range(len(times) - 1):
         t = times[k]
         h = times[k + 1] - t
         run.t = vals[TIME] = t
         vals[INTERVAL] = h
-        for fn, slots in signals:
-            for s, value in zip(slots, fn(t)):
-                vals[s] = value
+        for s, values in signals:
+            vals[s] = values[k]
         pre = pre_get(vals)
         snapshot = list(vals)
         run.vals = snapshot                      # sense and send read the values of t_k
@@ -282,7 +352,8 @@ def jacobi(run: Run, times: list, rows: list, clock, deadline: float) -> int:
         for inst in insts:
             run.current = inst
             read(run, inst, t + h)
-        append(pre + post_get(vals))
+        extend(pre)
+        extend(post_get(vals))
         if clock() > deadline:
             return k + 1
     return len(times) - 1

@@ -28,6 +28,7 @@ import os
 import sys
 import threading
 import time
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -91,7 +92,14 @@ class Master:
         self.max_discard_retries, self.progress, self.chunk = max_discard_retries, progress, chunk
         self.record = record
         self.loop_wall_s: float | None = None
-        self.n_steps = 0
+        self.n_steps = 0                  # steps delivered to the observers
+        self._pending = array("d")
+        self._n_columns = 1
+
+    @property
+    def steps_made(self) -> int:
+        """Steps made so far: delivered to the observers or about to be."""
+        return self.n_steps + len(self._pending) // self._n_columns
 
     # .................................................................. set-up
     def _blocks(self, seed):
@@ -131,6 +139,7 @@ class Master:
                 raise ScenarioError(sc.file, "output.variables", f"{missing[0]}: not a column of this"
                                     f" run (expected one of {', '.join(plan.columns[2:])})")
             chosen = [0, 1] + [plan.columns.index(v) for v in dict.fromkeys(opts["variables"])]
+        self._n_columns = len(plan.columns)
         results = Results(out, list(plan.columns), formats=opts["formats"] if self.record else (),
                           every=opts["every"], chosen=chosen)
         metrics = Metrics(list(plan.columns), sc.metrics, valid_flag_of=dict(plan.flag_of_error))
@@ -151,7 +160,7 @@ class Master:
         results = metrics = None
         try:
             results, metrics, watchers = self._observers(plan)
-            self._pending: list = []
+            self._pending = array("d")        # rows made, not yet delivered, end to end
             watchdog = self._watchdog(results, metrics, watchers, run, wall0)
             loop0 = time.perf_counter()
             try:
@@ -189,9 +198,11 @@ class Master:
         while block is not None:
             run.draw_network(block[:-1])
             times, k = block.tolist(), 0
+            signals = run.sample_signals(times[:-1])
             while k < len(times) - 1:
                 deadline = min(clock() + FLUSH_EVERY_S, end_of_run)
-                k += step(run, times[k:], self._pending, clock, deadline)
+                now = [(s, values[k:]) for s, values in signals] if k else signals
+                k += step(run, times[k:], now, self._pending, clock, deadline)
                 self._deliver(watchers)
                 if clock() > end_of_run:
                     t = times[k]
@@ -203,8 +214,8 @@ class Master:
         rows = self._pending
         if not rows:
             return
-        self._pending = []
-        block = np.array(rows, dtype=float)
+        self._pending = array("d")
+        block = np.frombuffer(rows, dtype=float).reshape(-1, self._n_columns)
         for w in watchers:
             w.observe(block, self.n_steps)
         self.n_steps += len(block)

@@ -118,7 +118,7 @@ def test_the_points_are_drawn_a_block_at_a_time_as_the_run_goes(native_fmus_dir,
 
         def chunks(self, duration, size):
             for block in self.model.chunks(duration, size):
-                seen.append((len(block), m.n_steps + len(m._pending) if hasattr(m, "_pending") else 0))
+                seen.append((len(block), m.steps_made))
                 yield block
 
     monkeypatch.setattr(master_module, "timing_model", lambda spec, seed: Watched(real(spec, seed)))
