@@ -23,9 +23,10 @@ import select
 import struct
 import sys
 from array import array
+from collections import deque
 
 ROWS_PER_PIECE = 128             # rows formatted between two looks at the pipe
-MAX_BACKLOG = 64 << 20           # bytes read but not yet written, at most
+MAX_BACKLOG = 16 << 20           # bytes read but not yet written, at most
 
 
 def _read_exact(fd: int, n: int) -> bytes:
@@ -38,11 +39,39 @@ def _read_exact(fd: int, n: int) -> bytes:
     return data
 
 
+class _Backlog:
+    """Bytes read from the run but not yet formatted: a queue of the chunks as they came (a
+    single growing buffer cut from its front kept reallocating: 150 MB for a 64 MiB backlog)."""
+
+    def __init__(self):
+        self.chunks: deque[bytes] = deque()
+        self.size, self.offset = 0, 0        # bytes held; bytes of chunks[0] already taken
+
+    def add(self, data: bytes) -> None:
+        self.chunks.append(data)
+        self.size += len(data)
+
+    def take(self, n: int) -> bytes:
+        """The next ``n`` bytes (n <= size)."""
+        parts = []
+        while n:
+            chunk = self.chunks[0]
+            m = min(n, len(chunk) - self.offset)
+            parts.append(chunk[self.offset:self.offset + m])
+            self.offset += m
+            self.size -= m
+            n -= m
+            if self.offset == len(chunk):
+                self.chunks.popleft()
+                self.offset = 0
+        return b"".join(parts)
+
+
 class _Pipe:
     """The run's end of the pipe, read without blocking when there is work to do."""
 
     def __init__(self, fd: int):
-        self.fd, self.eof, self.backlog = fd, False, bytearray()
+        self.fd, self.eof, self.backlog = fd, False, _Backlog()
         try:
             os.set_blocking(fd, False)
             self.polled = True
@@ -55,11 +84,11 @@ class _Pipe:
             if wait and not self.eof:
                 data = os.read(self.fd, 1 << 16)
                 self.eof = not data
-                self.backlog += data
+                self.backlog.add(data)
             return
         if wait:
             select.select([self.fd], [], [])
-        while not self.eof and len(self.backlog) < MAX_BACKLOG:
+        while not self.eof and self.backlog.size < MAX_BACKLOG:
             try:
                 data = os.read(self.fd, 1 << 20)
             except BlockingIOError:
@@ -67,17 +96,16 @@ class _Pipe:
             if not data:
                 self.eof = True
                 return
-            self.backlog += data
+            self.backlog.add(data)
 
 
-def _format(backlog: bytearray, n_columns: int, fmt: str) -> str:
-    """Text of the whole rows at the start of ``backlog`` (at most ROWS_PER_PIECE), removed."""
-    n = min(len(backlog) // (8 * n_columns), ROWS_PER_PIECE)
+def _format(backlog: _Backlog, n_columns: int, fmt: str) -> str:
+    """Text of the next whole rows in ``backlog`` (at most ROWS_PER_PIECE), taken from it."""
+    n = min(backlog.size // (8 * n_columns), ROWS_PER_PIECE)
     if n == 0:
         return ""
     values = array("d")
-    values.frombytes(bytes(backlog[:8 * n_columns * n]))
-    del backlog[:8 * n_columns * n]
+    values.frombytes(backlog.take(8 * n_columns * n))
     if sys.byteorder != "little":
         values.byteswap()
     return (fmt * n) % tuple(values)
@@ -94,15 +122,15 @@ def main() -> int:
         csv.writer(f).writerow(columns)
         f.flush()
         while True:
-            pipe.drain(wait=len(pipe.backlog) < 8 * len(columns))
+            pipe.drain(wait=pipe.backlog.size < 8 * len(columns))
             text = _format(pipe.backlog, len(columns), fmt)
             if text:
                 f.write(text)
-                if len(pipe.backlog) < 8 * len(columns):     # caught up: on disk now
+                if pipe.backlog.size < 8 * len(columns):     # caught up: on disk now
                     f.flush()
             elif pipe.eof:
                 break
-    return 0 if not pipe.backlog else 3      # a partial row: the run died in mid-write
+    return 0 if not pipe.backlog.size else 3  # a partial row: the run died in mid-write
 
 
 if __name__ == "__main__":

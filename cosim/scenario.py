@@ -302,15 +302,31 @@ def apply_override(data: dict, key: str, value: Any, file: str = "--set") -> Non
         node, i = node[name], match
 
 
+_PARSED: dict[tuple[str, str], dict] = {}      # (path, text) -> parsed TOML
+
+
+def _parse(path: Path) -> dict:
+    """The file's TOML, parsed once per content (a sweep loads its scenario once a point)."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(path, "", f"cannot be read: {exc}") from None
+    key = (str(path), text)
+    if key not in _PARSED:
+        try:
+            parsed = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(path, "", f"not valid TOML: {exc}") from None
+        if len(_PARSED) > 64:
+            _PARSED.clear()
+        _PARSED[key] = parsed
+    return copy.deepcopy(_PARSED[key])
+
+
 def load(name_or_path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
     """Read, override and validate a scenario."""
     path = resolve(name_or_path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path, "", f"not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise ScenarioError(path, "", f"cannot be read: {exc}") from None
+    data = _parse(path)
     for text in overrides:
         apply_override(data, *parse_override(text))
     return validate(data, path)

@@ -239,6 +239,7 @@ class Sweep:
 
         specs, assets, failed = [], {}, []
         ensured: set[str] = set()
+        read: dict[str, tuple[str, bytes]] = {}         # each file read and hashed once
         for p in points:
             grid_values = dict(p.grid)
             try:
@@ -255,12 +256,14 @@ class Sweep:
             refs = {}
             for key, path in _asset_paths(sc, fmu_dir).items():
                 try:
-                    data = Path(path).read_bytes()
+                    if str(path) not in read:
+                        data = Path(path).read_bytes()
+                        read[str(path)] = (hashlib.sha256(data).hexdigest()[:16], data)
+                    digest, data = read[str(path)]
                 except OSError as exc:
                     failed.append({"run_id": p.run_id, **grid_values, "seed": p.seed,
                                    "status": "failed", "error": f"{key}: {path}: {exc.strerror}"})
                     break
-                digest = hashlib.sha256(data).hexdigest()[:16]
                 assets[digest] = data
                 refs[key] = (digest, Path(path).name)
             else:
@@ -302,7 +305,44 @@ class Sweep:
             cache.update(zip(missing, futures))
         return cache
 
-    def _record(self, row: dict, point: Point, progress, n_done: int, n_failed: int):
+    def _submit_and_collect(self, client, todo: list[Point], progress, counts: dict) -> None:
+        """Batches of points submitted as soon as each is prepared (the workers start while the
+        client prepares the rest), their rows recorded as they finish."""
+        from distributed import as_completed
+
+        size = self.batch or _batch_size(len(todo), client)
+        by_key, submitted = {}, []
+        try:
+            for k in range(0, len(todo), size):
+                specs, assets, failed = self._specs(todo[k:k + size])
+                for row in failed:
+                    point = next(p for p in todo if p.run_id == row["run_id"])
+                    self._record(row, point, progress, counts)
+                if not specs:
+                    continue
+                shipped = self._ship(client, assets)
+                needed = {d: shipped[d] for spec, _ in specs for d, _ in spec["assets"].values()}
+                first = specs[0][0]["run_id"]
+                fut = client.submit(run_points, [spec for spec, _ in specs], needed, pure=False,
+                                    key=f"runs-{hashlib.sha1(first.encode()).hexdigest()[:12]}"
+                                        f"-{len(specs)}-{time.time_ns()}")
+                by_key[fut.key] = [point for _, point in specs]
+                submitted.append(fut)
+            for fut in as_completed(submitted):
+                points = by_key[fut.key]
+                try:
+                    rows = fut.result()
+                except Exception as exc:          # the worker died, say
+                    rows = [{"run_id": point.run_id, "status": "failed",
+                             "error": f"{type(exc).__name__}: {exc}"} for point in points]
+                for row, point in zip(rows, points):
+                    self._record(row, point, progress, counts)
+        except KeyboardInterrupt:
+            for fut in submitted:
+                fut.cancel()
+            raise
+
+    def _record(self, row: dict, point: Point, progress, counts: dict) -> None:
         """One finished run: its row in sweep.csv (and its results.csv if kept)."""
         row.update(dict(point.grid))
         row["seed"] = point.seed
@@ -315,54 +355,30 @@ class Sweep:
         self._append([row])
         bad = row.get("status") != "ok"
         progress.update(bad)
-        return n_done + 1, n_failed + bad
+        counts["done"] += 1
+        counts["failed"] += bad
 
     def run(self) -> SweepResult:
         start = time.perf_counter()
         done_ids = self._prepare_files()
         todo = [p for p in self.points if p.run_id not in done_ids]
-        specs, assets, failed = self._specs(todo)
-        self._append(failed)
-        progress = Progress(len(self.points), done=len(self.points) - len(todo) + len(failed),
+        progress = Progress(len(self.points), done=len(self.points) - len(todo),
                             enabled=self.progress, label=self.label)
-        progress.failed = len(failed)
-        n_done, n_failed, interrupted = len(failed), len(failed), False
-        if specs:
-            from distributed import as_completed
-
+        counts = {"done": 0, "failed": 0}
+        interrupted = False
+        if todo:
             client, cluster = self._client()
-            futures = []
             try:
-                shipped = self._ship(client, assets)
-                by_key = {}
-                for batch in _batches(specs, self.batch or _batch_size(len(specs), client)):
-                    needed = {d: shipped[d] for spec, _ in batch for d, _ in spec["assets"].values()}
-                    first = batch[0][0]["run_id"]
-                    fut = client.submit(run_points, [spec for spec, _ in batch], needed, pure=False,
-                                        key=f"runs-{hashlib.sha1(first.encode()).hexdigest()[:12]}"
-                                            f"-{len(batch)}-{time.time_ns()}")
-                    by_key[fut.key] = [point for _, point in batch]
-                    futures.append(fut)
-                for fut in as_completed(futures):
-                    points = by_key[fut.key]
-                    try:
-                        rows = fut.result()
-                    except Exception as exc:          # the worker died, say
-                        rows = [{"run_id": point.run_id, "status": "failed",
-                                 "error": f"{type(exc).__name__}: {exc}"} for point in points]
-                    for row, point in zip(rows, points):
-                        n_done, n_failed = self._record(row, point, progress, n_done, n_failed)
+                self._submit_and_collect(client, todo, progress, counts)
             except KeyboardInterrupt:
-
                 interrupted = True
-                for fut in futures:
-                    fut.cancel()
             finally:
                 progress.close()
                 if client is not self.client:
                     client.close()
                 if cluster is not None:
                     cluster.close()
+        n_done, n_failed = counts["done"], counts["failed"]
         write_summary(self.sweep_csv, self.out_dir / "summary.csv", [k for k, _ in self.grids])
         if self.plot and self.grids:
             try:

@@ -152,22 +152,27 @@ def test_ctrl_c_keeps_the_finished_runs(tmp_path, fmus_dir, monkeypatch):
     assert (resumed.n_skipped, resumed.n_done) == (3, 5)
 
 
-def test_short_runs_are_batched_into_few_tasks(tmp_path, fmus_dir, monkeypatch):
+def test_short_runs_are_batched_into_few_tasks(tmp_path, fmus_dir):
     """About four tasks per worker (at most 16 runs each): the scheduler's cost per task is
     paid per batch, not per run; every run still gets its own row."""
-    from cosim import sweep as sweep_module
+    from distributed import Client, LocalCluster
 
-    sizes = []
-    real = sweep_module._batches
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=40) as cluster, Client(cluster) as client:
+        tasks = []
+        submit = client.submit
 
-    def spy(items, size):
-        sizes.append(size)
-        return real(items, size)
+        def counted(fn, specs, *args, **kwargs):
+            tasks.append(len(specs))
+            return submit(fn, specs, *args, **kwargs)
 
-    monkeypatch.setattr(sweep_module, "_batches", spy)
-    _, result = sweep(tmp_path, seeds=4, workers=1, fmu_dir=fmus_dir)      # 16 runs
-    assert sizes == [4] and result.n_done == 16 and result.n_failed == 0
-    assert len(rows(tmp_path / "sw/sweep.csv")) == 16
+        client.submit = counted
+        _, result = sweep(tmp_path, seeds=4, client=client, fmu_dir=fmus_dir)      # 16 runs
+        assert tasks == [4, 4, 4, 4] and result.n_done == 16 and result.n_failed == 0
+        assert len(rows(tmp_path / "sw/sweep.csv")) == 16
+        tasks.clear()
+        _, result = sweep(tmp_path, sub="one", seeds=1, client=client, fmu_dir=fmus_dir, batch=1)
+        assert tasks == [1, 1, 1, 1] and result.n_done == 4
     with pytest.raises(SweepError, match="batch = 0"):
         sweep(tmp_path, sub="bad", batch=0)
 
