@@ -9,6 +9,7 @@ See ``cosim/scenarios/*.toml`` for complete examples and the README for the refe
 from __future__ import annotations
 
 import copy
+import json
 import math
 import sys
 from dataclasses import dataclass, field
@@ -320,7 +321,10 @@ def _parse(path: Path) -> dict:
         if len(_PARSED) > 64:
             _PARSED.clear()
         _PARSED[key] = parsed
-    return copy.deepcopy(_PARSED[key])
+    try:                         # scenarios hold plain TOML values: a JSON round trip copies
+        return json.loads(json.dumps(_PARSED[key]))       # them several times faster
+    except (TypeError, ValueError):                        # (dates, say)
+        return copy.deepcopy(_PARSED[key])
 
 
 def load(name_or_path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:

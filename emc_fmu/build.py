@@ -66,13 +66,27 @@ def _bundled_files() -> list[Path]:
                   not in _NOT_BUNDLED)
 
 
+_HASHES: dict[tuple, str] = {}
+
+
+def files_hash(prefix: str, files: list[Path]) -> str:
+    """sha256 (12 hex digits) of ``prefix`` and each file's path (relative to the package) and
+    bytes; remembered while no file changes (size, modification time), so that checking the
+    FMUs before every run of a sweep does not read every source again."""
+    key = (prefix,) + tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in files)
+    if key not in _HASHES:
+        h = hashlib.sha256(prefix.encode())
+        for path in files:
+            h.update(path.relative_to(PACKAGE_DIR).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+        _HASHES[key] = h.hexdigest()[:12]
+    return _HASHES[key]
+
+
 def source_hash() -> str:
     """Hash of everything an FMU is built from: bundled sources, the build code, pythonfmu."""
-    h = hashlib.sha256(f"emc_fmu {__version__} pythonfmu {_pythonfmu_version()}".encode())
     shim = sorted(p for p in SHIM_DIR.rglob("*") if p.is_file() and p.suffix in (".c", ".h"))
-    for path in _bundled_files() + [PACKAGE_DIR / n for n in _NOT_BUNDLED] + shim:
-        h.update(path.relative_to(PACKAGE_DIR).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
-    return h.hexdigest()[:12]
+    return files_hash(f"emc_fmu {__version__} pythonfmu {_pythonfmu_version()}",
+                      _bundled_files() + [PACKAGE_DIR / n for n in _NOT_BUNDLED] + shim)
 
 
 def build_info(fmu: Path) -> dict | None:

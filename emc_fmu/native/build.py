@@ -17,7 +17,6 @@ table (``codegen.py``); nothing of the interface is copied by hand.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import tempfile
@@ -89,11 +88,9 @@ def _inputs() -> list[Path]:
 
 def source_hash() -> str:
     """Hash of everything a native FMU is built from (C sources, headers, generators)."""
-    h = hashlib.sha256(f"emc_fmu {__version__} native".encode())
-    for path in _inputs():
-        h.update(path.relative_to(NATIVE_DIR.parent).as_posix().encode() + b"\0"
-                 + path.read_bytes() + b"\0")
-    return h.hexdigest()[:12]
+    from ..build import files_hash
+
+    return files_hash(f"emc_fmu {__version__} native", _inputs())
 
 
 def model_guid(name: str, digest: str) -> str:
