@@ -125,6 +125,14 @@ def _list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fmu_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fmu-kind", choices=FMU_KINDS,
+                   help="which kind of the bundled FMUs to load: python (pythonfmu) or native (C);"
+                        " default: the scenario's master.fmu_kind, else python")
+    p.add_argument("--fmu-dir", type=Path,
+                   help="the folder holding the bundled FMUs of that kind (built if stale)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="emc-cosim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -144,11 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="do not draw the PNG figures")
     run.add_argument("--progress", action="store_true",
                      help="print how far the run is (simulated time, steps) every 2 s")
-    run.add_argument("--fmu-kind", choices=FMU_KINDS,
-                     help="which kind of the bundled FMUs to load: python (pythonfmu) or native (C);"
-                          " default: the scenario's master.fmu_kind, else python")
-    run.add_argument("--fmu-dir", type=Path,
-                     help="the folder holding the bundled FMUs of that kind (built if stale)")
+    _fmu_options(run)
     run.add_argument("--max-wall-time", type=float,
                      help="stop the run after this many seconds of wall-clock time (an FMU call that"
                           " never returns ends the process 2 s later, results kept)")
@@ -170,11 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--keep-results", action="store_true", help="also keep each run's results.csv")
     sw.add_argument("--batch", type=int,
                     help="runs per Dask task (default: about 4 tasks per worker, at most 16 runs)")
-    sw.add_argument("--fmu-kind", choices=FMU_KINDS,
-                     help="which kind of the bundled FMUs to load: python (pythonfmu) or native (C);"
-                          " default: the scenario's master.fmu_kind, else python")
-    sw.add_argument("--fmu-dir", type=Path,
-                     help="the folder holding the bundled FMUs of that kind (built if stale)")
+    _fmu_options(sw)
     sw.add_argument("--max-wall-time", type=float, help="per-run wall-clock limit, s")
     sw.set_defaults(func=_sweep)
 
@@ -185,11 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     where2 = rep.add_mutually_exclusive_group()
     where2.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     where2.add_argument("--scheduler", help="address of a running Dask scheduler")
-    rep.add_argument("--fmu-kind", choices=FMU_KINDS,
-                     help="which kind of the bundled FMUs to load: python (pythonfmu) or native (C);"
-                          " default: the scenario's master.fmu_kind, else python")
-    rep.add_argument("--fmu-dir", type=Path,
-                     help="the folder holding the bundled FMUs of that kind (built if stale)")
+    _fmu_options(rep)
     rep.set_defaults(func=_report)
 
     lst = sub.add_parser("list", help="the bundled scenarios")
