@@ -87,7 +87,7 @@ class _Raw(ctypes._CFuncPtr):
 def _calls(slave, inputs: list[str], outputs: list[str], raw: bool = False) -> tuple:
     """fmi2SetReal, fmi2DoStep, fmi2GetReal of ``slave``, its component, arrays allocated once.
     ``raw``: the same C functions without fmpy's prototypes, the component and the sizes ready
-    ctypes objects, so that ctypes converts no argument (as cosim/loop.py calls them)."""
+    ctypes objects, so that ctypes converts no argument (as cosim/binding.py sets them up)."""
     from ctypes import c_double, c_size_t, c_uint, c_void_p, cast
 
     fns, var = slave._slave._functions, slave.fmu.variables
@@ -339,7 +339,7 @@ def report(rows: dict, setup: dict, args, minutes: float) -> str:
         " called directly through ctypes with fmpy's prototypes (each call converts its arguments),"
         " arrays allocated once, t and h refilled into two ctypes doubles, every status checked. The floor"
         " with prototype-less calls: the same C functions cast to pointers without argtypes, called with"
-        " ready ctypes objects (component, sizes too), as cosim/loop.py calls them: ctypes converts"
+        " ready ctypes objects (component, sizes too), as cosim/binding.py sets them up: ctypes converts"
         " nothing. The last controller outputs of both equal the run's last row bit for bit in every"
         f" repeat: {'yes' if same else 'NO'}.", "",
         *report_routes(rows, setup, nf), "",

@@ -36,7 +36,8 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from .fmu import FMUError
-from .loop import NonFiniteOutput, Run, gauss_seidel, jacobi
+from .binding import NonFiniteOutput, Run
+from .loop import gauss_seidel, jacobi
 from .network import Link
 from .observers import Metrics, Progress, Results, ResultsError
 from .plan import Plan, compile_plan
