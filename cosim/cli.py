@@ -15,6 +15,7 @@ from emc_fmu.build import BuildError
 from emc_fmu.errors import ModelError
 
 from .fmu import FMUError
+from .observers import ResultsError
 from .plain import closed_loop
 from .reference import PAPER_PROFILE
 from .scenario import FMU_KINDS, ScenarioError, bundled, load
@@ -197,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ModelError, TimingError, ScenarioError, FMUError, SweepError, BuildError) as exc:
+    except (ModelError, TimingError, ScenarioError, FMUError, SweepError, BuildError,
+            ResultsError) as exc:
         print(f"emc-cosim: error: {exc}", file=sys.stderr)
         return 2
 

@@ -127,11 +127,6 @@ class Master:
 
     def _observers(self, plan: Plan) -> tuple[Results, Metrics, list]:
         sc, out = self.scenario, self.out_dir
-        out.mkdir(parents=True, exist_ok=True)
-        for stale in ("results.csv", "results.npy", "metrics.json"):
-            (out / stale).unlink(missing_ok=True)
-        if self.record:
-            write_json(out / "scenario.json", {"file": str(sc.file), **sc.raw})
         opts = sc.results
         chosen = None
         if opts["variables"]:
@@ -140,6 +135,14 @@ class Master:
                 raise ScenarioError(sc.file, "output.variables", f"{missing[0]}: not a column of this"
                                     f" run (expected one of {', '.join(plan.columns[2:])})")
             chosen = [0, 1] + [plan.columns.index(v) for v in dict.fromkeys(opts["variables"])]
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            for stale in ("results.csv", "results.npy", "metrics.json"):
+                (out / stale).unlink(missing_ok=True)
+            if self.record:
+                write_json(out / "scenario.json", {"file": str(sc.file), **sc.raw})
+        except OSError as exc:
+            raise ResultsError(f"{out}: the output folder cannot be written ({exc.strerror})") from None
         self._n_columns = len(plan.columns)
         results = Results(out, list(plan.columns), formats=opts["formats"] if self.record else (),
                           every=opts["every"], chosen=chosen)

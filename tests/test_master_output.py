@@ -127,3 +127,14 @@ def test_the_points_are_drawn_a_block_at_a_time_as_the_run_goes(native_fmus_dir,
     assert r.status == "ok" and len(seen) > 3
     assert all(n <= 21 for n, _ in seen)
     assert [done for _, done in seen] == [20 * k for k in range(len(seen))]
+
+
+def test_an_output_folder_that_cannot_be_written_is_a_clear_error(native_fmus_dir, tmp_path, capsys):
+    from cosim.cli import main
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    assert main(["run", "motor_emc", "--fmu-kind", "native", "--fmu-dir", str(native_fmus_dir),
+                 "--out", str(blocker / "run"), "--set", "duration=1", "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert "emc-cosim: error:" in err and "file/run: the output folder cannot be written" in err
