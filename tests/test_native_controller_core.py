@@ -124,8 +124,8 @@ class Twin:
         try:
             u = self.c.update(t, y, r, valid)
         except ModelError as exc:
-            # a failing call changes nothing in the core: compare with the state before it
-            # (pi.py stores y_last / counts n_lost before its timing check; the core does not)
+            # a refused call changes nothing, in the core as in the Python models: the state
+            # before it is what both must show (restored in case a model ever regresses)
             vars(self.c).update(before)
             self.expected.append(("err", str(exc), self.state(self.c)))
             return None
@@ -137,8 +137,9 @@ class Twin:
         self.c.reset()
         self.expected.append(("ok", None, self.state(self.c)))
 
-    def check(self, driver):
-        assert_same(self.lines, talk(driver, self.lines), self.expected)
+    def mismatches(self, driver) -> list[str]:
+        """What the C core answered differently from the Python model (empty: bit for bit)."""
+        return mismatches(self.lines, talk(driver, self.lines), self.expected)
 
 
 def same(a, b) -> bool:
@@ -147,15 +148,21 @@ def same(a, b) -> bool:
     return a == b
 
 
-def assert_same(lines, answers, expected):
+def mismatches(lines, answers, expected) -> list[str]:
+    """The first command whose answer differs (status, message, keys or any value's bits),
+    worded for the failure message; an empty list when every answer is as expected."""
     for i, (line, answer, (status, message, state)) in enumerate(zip(lines, answers, expected)):
         got_status, got_message, got = parse(answer)
         where = f"command {i}: {line!r}"
-        assert (got_status, got_message) == (status, message), where
-        assert got.keys() == state.keys(), where
+        if (got_status, got_message) != (status, message):
+            return [f"{where}: C {got_status} {got_message!r} != Python {status} {message!r}"]
+        if got.keys() != state.keys():
+            return [f"{where}: C keys {sorted(got)} != Python keys {sorted(state)}"]
         bad = [f"{k}: C {float(got[k]).hex()} != Python {float(state[k]).hex()}"
                for k in state if not same(got[k], state[k])]
-        assert not bad, f"{where}: " + "; ".join(bad)
+        if bad:
+            return [f"{where}: " + "; ".join(bad)]
+    return []
 
 
 # ------------------------------------------------------------------ strategies
@@ -247,14 +254,14 @@ def play(twin: Twin, t0: float, ops) -> Twin:
        t0=start_times, ops=operations())
 def test_emc_core_matches_python_bit_for_bit(driver, p, omega_m0, y_bar0, t0, ops):
     twin = Twin(EMCController(p, omega_m0, y_bar0), emc_command(p, omega_m0, y_bar0))
-    play(twin, t0, ops).check(driver)
+    assert not play(twin, t0, ops).mismatches(driver)
 
 
 @PROPERTY
 @given(p=pi_params, t0=start_times, ops=operations())
 def test_pi_core_matches_python_bit_for_bit(driver, p, t0, ops):
     twin = Twin(PIController(p), pi_command(p))
-    play(twin, t0, ops).check(driver)
+    assert not play(twin, t0, ops).mismatches(driver)
 
 
 def closed_loop(twin: Twin, rng: random.Random, n: int):
@@ -292,14 +299,14 @@ def closed_loop(twin: Twin, rng: random.Random, n: int):
 @given(p=emc_params, seed=st.integers(0, 2**32 - 1))
 def test_emc_core_matches_python_over_long_closed_loop_runs(driver, p, seed):
     twin = closed_loop(Twin(EMCController(p), emc_command(p)), random.Random(seed), 1500)
-    twin.check(driver)
+    assert not twin.mismatches(driver)
 
 
 @LONG
 @given(p=pi_params, seed=st.integers(0, 2**32 - 1))
 def test_pi_core_matches_python_over_long_closed_loop_runs(driver, p, seed):
     twin = closed_loop(Twin(PIController(p), pi_command(p)), random.Random(seed), 1500)
-    twin.check(driver)
+    assert not twin.mismatches(driver)
 
 
 @pytest.mark.parametrize("method", [EULER, EXACT])
@@ -308,7 +315,7 @@ def test_closed_loop_runs_exercise_saturation_and_lost_bursts(driver, method, se
     """The features the long runs are meant to cover really occur (no vacuous comparison)."""
     p = EMCParams(discretization=method)
     twin = closed_loop(Twin(EMCController(p), emc_command(p)), random.Random(seed), 3000)
-    twin.check(driver)
+    assert not twin.mismatches(driver)
     states = [s for _, _, s in twin.expected]
     assert {s["saturated"] for s in states} == {-1, 0, 1}
     assert 0.02 < sum(s["saturated"] != 0 for s in states) / len(states) < 0.9
@@ -395,7 +402,7 @@ def test_run_time_errors_have_the_python_messages_and_change_nothing(driver, mak
     twin.update(0.0, -math.inf, 0.0)        # y
     twin.update(0.0, math.nan, 1.0, False)  # y ignored when lost
     twin.update(0.0, 0.5, 1.0)              # t not after t_last
-    twin.update(-1e-300, 0.5, 1.0, False)   # pi.py would count this lost sample
+    twin.update(-1e-300, 0.5, 1.0, False)   # pi.py once counted this lost sample
     twin.update(1e-3, 0.5, 1.0)
     twin.update(1e-3 + 1e-19, 0.7, 1.0)     # below the resolution of t: h = 0
     twin.update(-1e308, 0.5, 1.0)
@@ -405,7 +412,7 @@ def test_run_time_errors_have_the_python_messages_and_change_nothing(driver, mak
     messages = [m for s, m, _ in twin.expected if s == "err"]
     assert len(messages) == 7 + isinstance(twin.c, EMCController)
     assert any("expected a time after the previous update" in m for m in messages)
-    twin.check(driver)
+    assert not twin.mismatches(driver)
 
 
 def diverge(p: EMCParams, dt: float, y: float, driver, valid=True) -> str:
@@ -415,7 +422,7 @@ def diverge(p: EMCParams, dt: float, y: float, driver, valid=True) -> str:
         if twin.expected[-1][0] == "err":
             twin.update(k * dt + 0.001, 0.0, 0.0)   # a failure changed nothing: carry on
             break
-    twin.check(driver)
+    assert not twin.mismatches(driver)
     return twin.expected[-2][1]
 
 

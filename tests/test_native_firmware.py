@@ -84,5 +84,7 @@ def test_the_firmware_example_compiles_for_32_bit_arm(tmp_path):
     if toolchain.zig_compiler() is None:
         pytest.skip("Zig is not installed (pip install ziglang)")
     (tmp_path / "task.c").write_text(example())
-    toolchain.compile_check("arm-linux-musleabihf", [tmp_path / "task.c", CORE / "emc_core.c"],
-                            include_dirs=[CORE])
+    warnings = toolchain.compile_check("arm-linux-musleabihf",
+                                       [tmp_path / "task.c", CORE / "emc_core.c"],
+                                       include_dirs=[CORE])
+    assert warnings == ""                         # and an error would have raised

@@ -112,16 +112,17 @@ def test_the_cross_compiled_binaries_export_every_fmi2_function(native_fmus_dir,
 
 
 # ------------------------------------------------------------------ trajectories
-def close(got: dict, want: dict) -> None:
-    """The native FMU against the plain model: 1e-12 relative (in practice bit for bit)."""
-    for k, w in want.items():
-        g = got[k]
-        assert g == pytest.approx(w, rel=1e-12, abs=1e-300), (k, float(g).hex(), float(w).hex())
+def far_apart(got: dict, want: dict) -> list[str]:
+    """The native FMU against the plain model: the values more than 1e-12 relative apart (in
+    practice they are bit for bit); NaN is never close."""
+    return [f"{k}: FMU {float(got[k]).hex()} != plain {float(w).hex()}" for k, w in want.items()
+            if not (got[k] == w or abs(got[k] - w) <= max(1e-12 * abs(w), 1e-300))]
 
 
-def run_pair(fmu_path, params: dict, plain_step, outputs, inputs_and_steps):
-    """Drive the FMU and its plain twin over (inputs, h) pairs; a step the plain model refuses
-    must be refused by the FMU with the same words, and ends the run."""
+def run_pair(fmu_path, params: dict, plain_step, outputs, inputs_and_steps) -> list[str]:
+    """Drive the FMU and its plain twin over (inputs, h) pairs: what differed at the first step
+    that differs ([] when none does). A step the plain model refuses must be refused by the FMU
+    with the same words, and ends the run."""
     fmu = FMUFile(fmu_path)
     s = Slave(fmu, "twin")
     try:
@@ -135,13 +136,20 @@ def run_pair(fmu_path, params: dict, plain_step, outputs, inputs_and_steps):
             try:
                 want = plain_step(t, h, inputs)
             except ModelError as exc:
-                with pytest.raises(FMUError) as err:
+                try:
                     s.do_step(t, h)
-                assert any(str(exc) in m for m in err.value.messages), (str(exc), err.value.messages)
-                return
+                except FMUError as err:
+                    if any(str(exc) in m for m in err.messages):
+                        return []
+                    return [f"step at t = {t!r}: plain refused with {str(exc)!r}, "
+                            f"FMU with {err.messages}"]
+                return [f"step at t = {t!r}: plain refused with {str(exc)!r}, the FMU accepted it"]
             s.do_step(t, h)
-            close(s.get(outputs), want)
+            bad = far_apart(s.get(outputs), want)
+            if bad:
+                return [f"step at t = {t!r}, h = {h!r}, inputs {inputs}: " + "; ".join(bad)]
             t += h
+        return []
     finally:
         s.free()
         fmu.close()
@@ -167,9 +175,8 @@ def test_native_emc_equals_the_plain_controller(native_fmus_dir, data, exact, re
                 "y_m": plain.y_m, "e_m": plain.e_m, "y_bar": plain.y_bar, "x_d1": plain.x_d1,
                 "x_d2": plain.x_d2, "interval": plain.interval_s, "saturated": plain.saturated,
                 "n_lost": plain.n_lost}
-    run_pair(native_fmus_dir / "EMCController.fmu",
-             {"tau_m": tau, "exact_discretization": exact, "disturbance_rejection": rejection},
-             step, outputs, seq)
+    params = {"tau_m": tau, "exact_discretization": exact, "disturbance_rejection": rejection}
+    assert not run_pair(native_fmus_dir / "EMCController.fmu", params, step, outputs, seq)
 
 
 @PROPERTY
@@ -183,8 +190,8 @@ def test_native_pi_equals_the_plain_controller(native_fmus_dir, data, kp, ki, n)
         plain.update(t, i["y"], i["r"], i["y_valid"])
         return {"u": plain.u, "u_trk": plain.u_trk, "u_p": plain.u_p, "u_i": plain.u_i,
                 "e": plain.e, "n_lost": plain.n_lost}
-    run_pair(native_fmus_dir / "PIController.fmu", {"Kp": kp, "Ki": ki}, step,
-             ["u", "u_trk", "u_p", "u_i", "e", "n_lost"], seq)
+    assert not run_pair(native_fmus_dir / "PIController.fmu", {"Kp": kp, "Ki": ki}, step,
+                        ["u", "u_trk", "u_p", "u_i", "e", "n_lost"], seq)
 
 
 motor_params = st.fixed_dictionaries({
@@ -213,7 +220,7 @@ def test_native_motor_equals_the_plain_motor(native_fmus_dir, data, params, n):
         plain.step(h, i["V"], i["load_torque"], sample=i["sample"])
         return {"omega": plain.omega, "omega_meas": plain.omega_meas, "theta": plain.theta,
                 "current": plain.current, "voltage": plain.voltage, "counts": plain.counts}
-    run_pair(native_fmus_dir / "DCMotor.fmu", params, step, outputs, seq)
+    assert not run_pair(native_fmus_dir / "DCMotor.fmu", params, step, outputs, seq)
 
 
 @PROPERTY
@@ -233,7 +240,7 @@ def test_native_robot_equals_the_plain_robot(native_fmus_dir, data, left, right,
     def step(t, h, i):
         plain.step(h, i["V_left"], i["V_right"], i["load_left"], i["load_right"], sample=i["sample"])
         return {k: getattr(plain, k) for k in outputs}
-    run_pair(native_fmus_dir / "DiffDriveRobot.fmu", params, step, outputs, seq)
+    assert not run_pair(native_fmus_dir / "DiffDriveRobot.fmu", params, step, outputs, seq)
 
 
 def test_encoder_noise_draws_pythons_numbers(native_fmus_dir, fmus_dir):

@@ -17,6 +17,7 @@ import re
 import shutil
 import subprocess
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 from hypothesis import given, settings
@@ -163,26 +164,48 @@ def same(a, b) -> bool:
     return a == b
 
 
-def assert_same(got: dict, want: dict, context) -> None:
-    """context: a string, or a function giving one (built only for a failure message)."""
+def differences(got: dict, want: dict, context) -> list[str]:
+    """The values whose bits differ, as one message headed by the context (a string, or a
+    function giving one, built only when something differs); [] when all are the same."""
     bad = [f"  {key}: C {show(got[key])} != Python {show(want[key])}"
            for key in want if not same(got[key], want[key])]
-    if bad:
-        text = context() if callable(context) else context
-        raise AssertionError(text + "\n" + "\n".join(bad))
+    if not bad:
+        return []
+    text = context() if callable(context) else context
+    return [text + "\n" + "\n".join(bad)]
+
+
+def motor_differences(answer: Answer, m: DCMotor, context, index: int = 0) -> list[str]:
+    if len(answer.motors) <= index:
+        return [f"no motor state {index} in the answer: {answer.line!r}"]
+    return differences(answer.motors[index], motor_state(m), context)
+
+
+def robot_differences(answer: Answer, b: DiffDriveRobot, context) -> list[str]:
+    if answer.robot is None or len(answer.motors) < 2:
+        return [f"no robot state in the answer: {answer.line!r}"]
+    text = context if callable(context) else (lambda: context)
+    return (differences(answer.robot, robot_state(b), text)
+            or differences(answer.motors[0], motor_state(b.left), lambda: text() + " (left motor)")
+            or differences(answer.motors[1], motor_state(b.right),
+                           lambda: text() + " (right motor)"))
 
 
 def assert_motor(answer: Answer, m: DCMotor, context, index: int = 0) -> None:
-    assert answer.motors, answer.line
-    assert_same(answer.motors[index], motor_state(m), context)
+    bad = motor_differences(answer, m, context, index)
+    assert not bad, bad[0]
 
 
 def assert_robot(answer: Answer, b: DiffDriveRobot, context) -> None:
-    assert answer.robot is not None, answer.line
-    text = context if callable(context) else (lambda: context)
-    assert_same(answer.robot, robot_state(b), text)
-    assert_same(answer.motors[0], motor_state(b.left), lambda: text() + " (left motor)")
-    assert_same(answer.motors[1], motor_state(b.right), lambda: text() + " (right motor)")
+    bad = robot_differences(answer, b, context)
+    assert not bad, bad[0]
+
+
+class Run(NamedTuple):
+    """A sequence played on the Python model and the C core: the model at the end and what
+    differed (the first difference only, the run stops there; [] when the two agree)."""
+    model: object
+    problems: list[str]
 
 
 def motor_words(p: MotorParams) -> list:
@@ -239,12 +262,15 @@ MOTOR_OPS = st.lists(st.tuples(st.just("step"), INTERVALS, VOLTAGES, LOADS, st.b
                      | st.just(("reset",)), min_size=1, max_size=25)
 
 
-def run_motor(driver, p: MotorParams, ops, omega0=0.0, theta0=0.0) -> DCMotor:
+def run_motor(driver, p: MotorParams, ops, omega0=0.0, theta0=0.0) -> Run:
     m = DCMotor(p, omega0=omega0, theta0=theta0)
     answer = driver.ask("motor", *motor_words(p), float(omega0), float(theta0))
-    assert answer.ok, answer.line
-    assert_motor(answer, m, f"after init {p}")
+    if not answer.ok:
+        return Run(m, [f"init {p} refused: {answer.line!r}"])
+    problems = motor_differences(answer, m, f"after init {p}")
     for k, op in enumerate(ops):
+        if problems:
+            break
         if op[0] == "reset":
             m.reset()
             answer = driver.ask("mreset")
@@ -256,9 +282,10 @@ def run_motor(driver, p: MotorParams, ops, omega0=0.0, theta0=0.0) -> DCMotor:
             except ModelError as exc:
                 error = str(exc)
             answer = driver.ask("mstep", float(h), float(v), float(load), sample)
-            assert answer.message == (error or ""), (op, answer.line)
-        assert_motor(answer, m, lambda: f"op {k} {op} of {ops} with {p}")
-    return m
+            if answer.message != (error or ""):
+                return Run(m, [f"op {k} {op}: C {answer.line!r}, Python {error!r}"])
+        problems = motor_differences(answer, m, lambda: f"op {k} {op} of {ops} with {p}")
+    return Run(m, problems)
 
 
 # ------------------------------------------------------------------ motor: bit for bit
@@ -267,7 +294,7 @@ def run_motor(driver, p: MotorParams, ops, omega0=0.0, theta0=0.0) -> DCMotor:
 @given(p=motor_params(), ops=MOTOR_OPS, omega0=st.just(0.0) | finite(-20.0, 20.0),
        theta0=st.just(0.0) | finite(-1e3, 1e3) | st.sampled_from([1e12, -3.5e13]))
 def test_motor_sequences_are_bit_exact(driver, p, ops, omega0, theta0):
-    run_motor(driver, p, ops, omega0, theta0)
+    assert not run_motor(driver, p, ops, omega0, theta0).problems
 
 
 @PROPERTY
@@ -279,7 +306,7 @@ def test_motor_sequences_are_bit_exact(driver, p, ops, omega0, theta0):
 def test_motor_stick_slip_is_bit_exact(driver, p, ops, omega0):
     """Coulomb friction with small voltages that change sign: stiction, break-away, zero
     crossings (also oscillating ones of the under-damped motors)."""
-    run_motor(driver, p, ops, omega0)
+    assert not run_motor(driver, p, ops, omega0).problems
 
 
 @PROPERTY
@@ -290,7 +317,7 @@ def test_motor_stick_slip_is_bit_exact(driver, p, ops, omega0):
 def test_motor_encoder_noise_is_bit_exact(driver, p, ops):
     """The noisy measured speed draws what random.Random(seed).gauss draws (gauss_next kept
     between samples, fresh generator after reset)."""
-    run_motor(driver, p, ops)
+    assert not run_motor(driver, p, ops).problems
 
 
 def test_motor_paper_values_long_run(driver):
@@ -304,7 +331,8 @@ def test_motor_paper_values_long_run(driver):
             ops.append(("step", 0.01 * rng.uniform(0.5, 1.5), v, (k // 300 % 3 - 1) * 0.1,
                         k % 3 != 0))
         ops += [("step", 10.0, 1.0, 0.0, True), ("step", 1e-6, -20.0, 0.0, True)]
-        m = run_motor(driver, p, ops)
+        m, problems = run_motor(driver, p, ops)
+        assert not problems
         assert m.time_s > 20.0            # the run really happened (not stopped early)
 
 
@@ -532,12 +560,15 @@ ROBOT_OPS = st.lists(st.tuples(st.just("step"), ROBOT_INTERVALS, VOLTAGES, VOLTA
                      min_size=1, max_size=10)
 
 
-def run_robot(driver, p: RobotParams, ops, x0=0.0, y0=0.0, theta0=0.0) -> DiffDriveRobot:
+def run_robot(driver, p: RobotParams, ops, x0=0.0, y0=0.0, theta0=0.0) -> Run:
     b = DiffDriveRobot(p, x0=x0, y0=y0, theta0=theta0)
     answer = driver.ask("robot", *robot_words(p, x0, y0, theta0))
-    assert answer.ok, answer.line
-    assert_robot(answer, b, "after init")
+    if not answer.ok:
+        return Run(b, [f"init {p} refused: {answer.line!r}"])
+    problems = robot_differences(answer, b, "after init")
     for k, op in enumerate(ops):
+        if problems:
+            break
         if op[0] == "reset":
             b.reset()
             answer = driver.ask("rreset")
@@ -550,16 +581,17 @@ def run_robot(driver, p: RobotParams, ops, x0=0.0, y0=0.0, theta0=0.0) -> DiffDr
                 error = str(exc)
             answer = driver.ask("rstep", float(h), float(vl), float(vr), float(ll), float(lr),
                                 sample)
-            assert answer.message == (error or ""), (op, answer.line)
-        assert_robot(answer, b, lambda: f"op {k} {op} of {ops} with {p}")
-    return b
+            if answer.message != (error or ""):
+                return Run(b, [f"op {k} {op}: C {answer.line!r}, Python {error!r}"])
+        problems = robot_differences(answer, b, lambda: f"op {k} {op} of {ops} with {p}")
+    return Run(b, problems)
 
 
 @settings(max_examples=40, deadline=None, database=None)
 @given(p=robot_params(), ops=ROBOT_OPS, x0=st.just(0.0) | finite(-10.0, 10.0),
        y0=st.just(0.0) | finite(-10.0, 10.0), theta0=st.just(0.0) | finite(-7.0, 7.0))
 def test_robot_sequences_are_bit_exact(driver, p, ops, x0, y0, theta0):
-    run_robot(driver, p, ops, x0, y0, theta0)
+    assert not run_robot(driver, p, ops, x0, y0, theta0).problems
 
 
 def test_robot_long_run(driver):
@@ -574,7 +606,8 @@ def test_robot_long_run(driver):
                for k in range(800)]
         ops += [("step", 10.0, 3.0, 5.0, 0.0, 0.0, True), ("reset",),
                 ("step", 0.5, 6.0, -6.0, 0.0, 0.0, True)]
-        b = run_robot(driver, p, ops, 1.0, -2.0, 0.5)
+        b, problems = run_robot(driver, p, ops, 1.0, -2.0, 0.5)
+        assert not problems
         assert b.time_s == 0.5 and b.theta != 0.5      # the run ended as scheduled
 
 
