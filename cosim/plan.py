@@ -161,7 +161,7 @@ def _directs(sc: Scenario) -> set[int]:
             and _split(c.src)[0] not in delayed_sensor}
 
 
-def _batches(names: list[str], inst: str, variables, slot_of) -> tuple[Batch, ...]:
+def _batches(sc: Scenario, names: list[str], inst: str, variables, slot_of) -> tuple[Batch, ...]:
     """The variables ``names`` grouped by FMI type (in order of first appearance)."""
     by_type: dict[str, list[str]] = {}
     for n in names:
@@ -169,7 +169,7 @@ def _batches(names: list[str], inst: str, variables, slot_of) -> tuple[Batch, ..
     out = []
     for typ, group in by_type.items():
         if typ not in ("Real", "Integer", "Boolean"):
-            raise ScenarioError("", f"instances.{inst}", f"variables of type {typ} cannot be"
+            raise ScenarioError(sc.file, f"instances.{inst}", f"variables of type {typ} cannot be"
                                 f" exchanged ({group[0]})")
         start = slot_of(f"{inst}.{group[0]}")
         for k, n in enumerate(group[1:], start=1):
@@ -205,7 +205,8 @@ def compile_plan(sc: Scenario, variables: Mapping[str, Mapping[str, Any]]) -> Pl
     slots = _allocate(sc, names, inputs, outputs, actuated, flags, variables)
     slot_of = slots.__getitem__
     pre_keys = list(dict.fromkeys(pre))
-    post_keys = [k for k in dict.fromkeys(pre + post) if k not in set(pre_keys)]
+    in_pre = set(pre_keys)
+    post_keys = [k for k in dict.fromkeys(pre + post) if k not in in_pre]
     links = tuple(_link(sc, k, c, slots, variables, k in direct) for k, c in enumerate(sc.connections))
     instances = tuple(_instance(sc, spec, inputs, outputs, actuated, links, slots, variables, slot_of)
                       for spec in sc.instances)
@@ -260,8 +261,8 @@ def _instance(sc, spec, inputs, outputs, actuated, links, slots, variables, slot
                    for v in dict.fromkeys(inputs[n] + actuated[n]))
     return InstancePlan(
         name=n, controller=spec.role == "controller",
-        reads=_batches(outputs[n], n, variables, slot_of),
-        writes=_batches(inputs[n], n, variables, slot_of), starts=starts,
+        reads=_batches(sc, outputs[n], n, variables, slot_of),
+        writes=_batches(sc, inputs[n], n, variables, slot_of), starts=starts,
         sensors=tuple(lk.index for lk in mine if lk.kind != "actuator" or lk.direct),
         commands=tuple(lk.index for lk in links if lk.src_inst == n and lk.kind == "actuator"
                        and not lk.direct),

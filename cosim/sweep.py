@@ -233,7 +233,8 @@ class Sweep:
 
     # .......................................................................... specs
     def _specs(self, points: list[Point]):
-        """Run specs and the files they need; points whose scenario is invalid become rows."""
+        """Run specs and the files they need; points whose scenario is invalid become rows
+        (``failed``: (row, point) pairs)."""
         from .system import BUNDLED_FMUS
         from .paths import ensure_built
 
@@ -245,8 +246,8 @@ class Sweep:
             try:
                 sc = load(self.scenario_arg, self.overrides + p.overrides)
             except ScenarioError as exc:
-                failed.append({"run_id": p.run_id, **grid_values, "seed": p.seed, "status": "failed",
-                               "error": f"ScenarioError: {exc}"})
+                failed.append(({"run_id": p.run_id, **grid_values, "seed": p.seed, "status": "failed",
+                                "error": f"ScenarioError: {exc}"}, p))
                 continue
             fmu_dir = self.fmu_dir_of(sc.fmu_kind)
             if sc.fmu_kind not in ensured and any(i.fmu in BUNDLED_FMUS for i in sc.instances):
@@ -261,8 +262,8 @@ class Sweep:
                         read[str(path)] = (hashlib.sha256(data).hexdigest()[:16], data)
                     digest, data = read[str(path)]
                 except OSError as exc:
-                    failed.append({"run_id": p.run_id, **grid_values, "seed": p.seed,
-                                   "status": "failed", "error": f"{key}: {path}: {exc.strerror}"})
+                    failed.append(({"run_id": p.run_id, **grid_values, "seed": p.seed,
+                                    "status": "failed", "error": f"{key}: {path}: {exc.strerror}"}, p))
                     break
                 assets[digest] = data
                 refs[key] = (digest, Path(path).name)
@@ -315,8 +316,7 @@ class Sweep:
         try:
             for k in range(0, len(todo), size):
                 specs, assets, failed = self._specs(todo[k:k + size])
-                for row in failed:
-                    point = next(p for p in todo if p.run_id == row["run_id"])
+                for row, point in failed:
                     self._record(row, point, progress, counts)
                 if not specs:
                     continue
@@ -394,7 +394,3 @@ def _batch_size(n_runs: int, client) -> int:
     """Runs per task: about four tasks per worker thread (load balance), at most 16 runs."""
     threads = max(1, sum(client.nthreads().values()))
     return max(1, min(16, math.ceil(n_runs / (4 * threads))))
-
-
-def _batches(items: list, size: int) -> list[list]:
-    return [items[k:k + size] for k in range(0, len(items), size)]

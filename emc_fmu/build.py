@@ -73,7 +73,8 @@ def files_hash(prefix: str, files: list[Path]) -> str:
     """sha256 (12 hex digits) of ``prefix`` and each file's path (relative to the package) and
     bytes; remembered while no file changes (size, modification time), so that checking the
     FMUs before every run of a sweep does not read every source again."""
-    key = (prefix,) + tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) for p in files)
+    stats = [(p, p.stat()) for p in files]
+    key = (prefix,) + tuple((str(p), st.st_mtime_ns, st.st_size) for p, st in stats)
     if key not in _HASHES:
         h = hashlib.sha256(prefix.encode())
         for path in files:
