@@ -116,3 +116,13 @@ def test_a_flag_input_driven_by_a_signal_is_refused():
     sc = validate(raw, sc.file)
     with pytest.raises(ScenarioError, match="substep_flag: the flag input is already driven"):
         compile_plan(sc, {"ctrl": EMC, "motor": MOTOR})
+
+
+def test_a_string_variable_cannot_be_exchanged_and_the_error_names_file_and_key():
+    sc = load("motor_emc", ['output.record=["ctrl.label"]'])
+    ctrl = dict(EMC, label=Var(len(EMC), "String", "output"))
+    with pytest.raises(ScenarioError) as info:
+        compile_plan(sc, {"ctrl": ctrl, "motor": MOTOR})
+    assert info.value.file == str(sc.file) and str(sc.file)
+    assert info.value.key == "instances.ctrl"
+    assert "type String cannot be exchanged (label)" in info.value.problem
